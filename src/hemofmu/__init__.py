@@ -1,0 +1,3 @@
+"""hemofmu: the circulation of Siewnicka, Fajdek and Janiszowski (2011) as one CasADi DAE."""
+
+__version__ = "0.1.0"

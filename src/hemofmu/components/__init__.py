@@ -1,0 +1,11 @@
+"""Component library: every block family in its own module; `REGISTRY` maps netlist type names."""
+
+from hemofmu.components.base import Component
+from hemofmu.components.heart import Pacemaker, Ventricle
+from hemofmu.components.valves import Valve
+from hemofmu.components.vessels import Atrium, Compliance, Inertance, Resistor
+
+REGISTRY: dict[str, type[Component]] = {
+    cls.__name__: cls
+    for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker)
+}

@@ -1,0 +1,174 @@
+"""The acausal component layer: ports, parameters, states, algebraics, modes, residuals.
+
+A component is a small class whose `equations(c)` method declares everything through a
+`Scope` `c`; it does no numerics and no I/O. The flattening step (`hemofmu.network`)
+collects the scopes of all components into one flat DAE.
+
+Sign convention: a hydraulic port carries pressure p (mmHg) and flow q (ml/s), q positive
+into the component.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import casadi as ca
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """A parameter a component needs: name, unit, whether it must be > 0, a description."""
+
+    name: str
+    unit: str
+    description: str
+    positive: bool = True
+    tunable: bool = True
+
+
+@dataclass(frozen=True)
+class Port:
+    """A hydraulic port: pressure p (mmHg) and flow q into the component (ml/s)."""
+
+    p: ca.SX
+    q: ca.SX
+
+
+@dataclass
+class Variable:
+    """One named scalar of the flat model (state, algebraic, mode, input or output)."""
+
+    name: str
+    symbol: ca.SX
+    unit: str
+    description: str = ""
+    start: ca.SX | float = 0.0
+    is_port: bool = False
+
+
+@dataclass
+class Scope:
+    """What one component instance declares; filled by `Component.equations`."""
+
+    path: str
+    time: ca.SX
+    options: dict
+    parameters: dict[str, ca.SX] = field(default_factory=dict)
+    parameter_specs: list[ParameterSpec] = field(default_factory=list)
+    ports: dict[str, Port] = field(default_factory=dict)
+    states: list[Variable] = field(default_factory=list)
+    derivatives: list[ca.SX] = field(default_factory=list)
+    algebraics: list[Variable] = field(default_factory=list)
+    residuals: list[ca.SX] = field(default_factory=list)
+    modes: list[Variable] = field(default_factory=list)
+    guards: list[ca.SX] = field(default_factory=list)
+    signal_inputs: dict[str, Variable] = field(default_factory=dict)
+    signal_outputs: dict[str, ca.SX] = field(default_factory=dict)
+    outputs: list[tuple[str, ca.SX, str]] = field(default_factory=list)
+    blood_volume: list[ca.SX] = field(default_factory=list)
+    fill_weights: list[tuple[int, ca.SX]] = field(default_factory=list)
+
+    def _name(self, local: str) -> str:
+        return f"{self.path}.{local}"
+
+    def param(self, spec: ParameterSpec) -> ca.SX:
+        """Declare a parameter; its value comes from the parameter file."""
+        sym = ca.SX.sym(self._name(spec.name))
+        self.parameters[spec.name] = sym
+        self.parameter_specs.append(spec)
+        return sym
+
+    def port(self, name: str) -> Port:
+        """Declare a hydraulic port with pressure (mmHg) and inflow (ml/s) variables."""
+        p = self.algebraic(f"{name}.p", "mmHg", is_port=True)
+        q = self.algebraic(f"{name}.q", "ml/s", is_port=True)
+        port = Port(p, q)
+        self.ports[name] = port
+        return port
+
+    def state(self, name: str, unit: str, start: ca.SX | float, description: str = "") -> ca.SX:
+        """Declare a differential state with a start value (expression of parameters)."""
+        sym = ca.SX.sym(self._name(name))
+        self.states.append(Variable(self._name(name), sym, unit, description, start))
+        self.derivatives.append(ca.SX(0))
+        return sym
+
+    def der(self, state: ca.SX, rhs: ca.SX) -> None:
+        """Set d(state)/dt = rhs."""
+        index = next(i for i, v in enumerate(self.states) if ca.is_equal(v.symbol, state))
+        self.derivatives[index] = rhs
+
+    def algebraic(self, name: str, unit: str, start: float = 0.0, is_port: bool = False,
+                  description: str = "") -> ca.SX:
+        """Declare an algebraic variable (initial guess `start`)."""
+        sym = ca.SX.sym(self._name(name))
+        self.algebraics.append(Variable(self._name(name), sym, unit, description, start, is_port))
+        return sym
+
+    def residual(self, expr: ca.SX) -> None:
+        """Add an algebraic equation 0 = expr."""
+        self.residuals.append(expr)
+
+    def mode(self, name: str, description: str = "") -> ca.SX:
+        """Declare a discrete mode (0 or 1), constant between events."""
+        sym = ca.SX.sym(self._name(name))
+        self.modes.append(Variable(self._name(name), sym, "1", description, 0.0))
+        self.guards.append(ca.SX(0))
+        return sym
+
+    def guard(self, mode: ca.SX, expr: ca.SX) -> None:
+        """Set the guard of a mode: the mode toggles when (2 m - 1) * expr crosses below 0.
+
+        With expr = the pressure difference across a diode and m = open, the valve opens
+        when the difference turns positive and closes when it turns negative.
+        """
+        index = next(i for i, v in enumerate(self.modes) if ca.is_equal(v.symbol, mode))
+        self.guards[index] = expr
+
+    def signal_in(self, name: str, unit: str) -> ca.SX:
+        """Declare a signal input; connected to a signal output, or else a model input."""
+        sym = ca.SX.sym(self._name(name))
+        self.signal_inputs[name] = Variable(self._name(name), sym, unit)
+        return sym
+
+    def signal_out(self, name: str, expr: ca.SX) -> None:
+        """Offer a signal output to other components."""
+        self.signal_outputs[name] = expr
+
+    def output(self, name: str, expr: ca.SX, unit: str) -> None:
+        """Name a derived quantity so it can be recorded and plotted."""
+        self.outputs.append((self._name(name), expr, unit))
+
+    def holds_blood(self, volume: ca.SX, fill_weight: ca.SX | None = None) -> None:
+        """Count a volume state (ml) in the total blood volume.
+
+        `fill_weight` (ml/mmHg) is how much of the blood-volume correction at start this
+        volume takes: the compliances share it in proportion to their compliance.
+        """
+        self.blood_volume.append(volume)
+        if fill_weight is not None:
+            index = next(i for i, v in enumerate(self.states) if ca.is_equal(v.symbol, volume))
+            self.fill_weights.append((index, fill_weight))
+
+
+class Component:
+    """Base class: subclasses list their parameters and write `equations`."""
+
+    parameters: ClassVar[tuple[ParameterSpec, ...]] = ()
+    options: ClassVar[dict[str, float]] = {}
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        """Declare ports, states, algebraics and residuals in scope `c`."""
+        raise NotImplementedError
+
+
+class OnePort(Component):
+    """A two-terminal element: inlet and outlet ports, the through-flow q = inlet.q."""
+
+    def two_ports(self, c: Scope) -> tuple[Port, Port]:
+        """Declare inlet and outlet and the flow balance inlet.q + outlet.q = 0."""
+        inlet = c.port("inlet")
+        outlet = c.port("outlet")
+        c.residual(inlet.q + outlet.q)
+        return inlet, outlet

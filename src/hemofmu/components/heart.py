@@ -1,0 +1,102 @@
+"""The heart: the pacemaker (activation e(t)) and the ventricle of the paper's Eq. 1."""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from hemofmu.components.base import Component, ParameterSpec, Scope
+
+
+class Pacemaker(Component):
+    """Cardiac phase and the normalised elastance (activation) e(t).
+
+    The phase phi (beats) is a state, dphi/dt = HR / 60, so the heart rate can change
+    mid-run without a jump. Within a beat of period T = 60 / HR, at t_c = (phi - floor(phi)) T:
+        e = sin^2(pi t_c / T_sys) for t_c < T_sys, else 0;  T_sys = T_sys0 - k_sys / T.
+    e and its slope are continuous at the beat boundary and at T_sys.
+
+    | parameter | unit  | meaning                         |
+    |-----------|-------|---------------------------------|
+    | HR        | 1/min | heart rate                      |
+    | Tsys0     | s     | systole duration at HR -> 0     |
+    | ksys      | s^2   | shortening of systole with rate |
+
+    Signal outputs: `activation` (1), `phase` (beats), `beat_time` (s).
+    Reference: Ursino 1998, Am J Physiol 275:H1733.
+    """
+
+    parameters = (
+        ParameterSpec("HR", "1/min", "heart rate"),
+        ParameterSpec("Tsys0", "s", "systole duration at zero rate"),
+        ParameterSpec("ksys", "s^2", "systole shortening with rate", positive=False),
+    )
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        phase = c.state("phase", "1", 0.0, "cardiac phase in beats")
+        c.der(phase, p["HR"] / 60.0)
+        period = 60.0 / p["HR"]
+        beat_time = (phase - ca.floor(phase)) * period
+        t_sys = p["Tsys0"] - p["ksys"] / period
+        activation = ca.if_else(beat_time < t_sys, ca.sin(ca.pi * beat_time / t_sys) ** 2, 0.0)
+        c.signal_out("activation", activation)
+        c.signal_out("phase", phase)
+        c.signal_out("beat_time", beat_time)
+        c.output("activation", activation, "1")
+
+
+class Ventricle(Component):
+    """The ventricle of the paper's Eq. 1, kept implicit.
+
+        inlet ──▶ [ V, P_v ] ──▶ outlet
+
+    Paper, Eq. 1:  P_v = (V - V_v0) Emax e(t) f(V, dV/dt) + A e^{k P_v} + B e^{-j P_v} + C.
+    Reading chosen (the typeset exponents are garbled): the exponential terms are the
+    passive end-diastolic pressure-volume curve in the Ursino 1998 parameterisation,
+    A(t) (e^{kE V} - 1) with A(t) = P0 (1 - e(t)), B = 0; C is an external (e.g.
+    intrathoracic) pressure; the correction is the ejection-rate term
+    f = 1 - kR max(-dV/dt, 0). P_v appears on both sides through dV/dt = q_in + q_out,
+    which depends on P_v through the valves: the equation is solved as an algebraic
+    residual, which makes the model a DAE.
+
+        dV/dt = q_in + q_out
+        0 = P_v - [(V - V0) Emax e f + P0 (1 - e)(exp(kE V) - 1) + C]
+
+    | parameter | unit    | meaning                               |
+    |-----------|---------|---------------------------------------|
+    | Emax      | mmHg/ml | end-systolic elastance                |
+    | V0        | ml      | rest (unstressed) volume V_v0         |
+    | P0        | mmHg    | passive curve scale A                 |
+    | kE        | 1/ml    | passive curve exponent k              |
+    | kR        | s/ml    | ejection-rate correction              |
+    | C         | mmHg    | external pressure offset              |
+
+    Signal input `activation` e(t). Option `start_volume` (ml).
+    Reference: Ferrari (PhD thesis); Ursino 1998, Am J Physiol 275:H1733.
+    """
+
+    parameters = (
+        ParameterSpec("Emax", "mmHg/ml", "end-systolic elastance"),
+        ParameterSpec("V0", "ml", "rest volume", positive=False),
+        ParameterSpec("P0", "mmHg", "passive curve scale"),
+        ParameterSpec("kE", "1/ml", "passive curve exponent"),
+        ParameterSpec("kR", "s/ml", "ejection-rate correction", positive=False),
+        ParameterSpec("C", "mmHg", "external pressure offset", positive=False),
+    )
+    options = {"start_volume": 120.0}
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        inlet = c.port("inlet")
+        outlet = c.port("outlet")
+        activation = c.signal_in("activation", "1")
+        volume = c.state("V", "ml", c.options["start_volume"], "ventricular volume")
+        pressure = c.algebraic("P_v", "mmHg", start=5.0, description="ventricular pressure")
+        volume_rate = inlet.q + outlet.q
+        c.der(volume, volume_rate)
+        correction = 1.0 - p["kR"] * ca.fmax(-volume_rate, 0.0)
+        active = (volume - p["V0"]) * p["Emax"] * activation * correction
+        passive = p["P0"] * (1.0 - activation) * (ca.exp(p["kE"] * volume) - 1.0)
+        c.residual(pressure - (active + passive + p["C"]))
+        c.residual(inlet.p - pressure)
+        c.residual(outlet.p - pressure)
+        c.output("P", pressure, "mmHg")
+        c.holds_blood(volume)

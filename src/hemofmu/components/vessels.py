@@ -1,0 +1,97 @@
+"""Passive vessel elements: compliance, resistor, resistor with inertance."""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from hemofmu.components.base import Component, OnePort, ParameterSpec, Scope
+
+
+class Compliance(Component):
+    """A compliant chamber with an unstressed volume (one port to its node).
+
+        port ──┬──
+              === C, V0
+               ┴ (0 mmHg)
+
+    Equations: dV/dt = q;  p = (V - V0) / C.
+
+    | parameter | unit    | meaning                 |
+    |-----------|---------|-------------------------|
+    | C         | ml/mmHg | compliance              |
+    | V0        | ml      | unstressed volume       |
+
+    Option `start_pressure` (mmHg): the initial pressure before the blood volume is
+    distributed. Reference: Ursino 1998, Am J Physiol 275:H1733.
+    """
+
+    parameters = (
+        ParameterSpec("C", "ml/mmHg", "compliance"),
+        ParameterSpec("V0", "ml", "unstressed volume", positive=False),
+    )
+    options = {"start_pressure": 10.0}
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        port = c.port("port")
+        start = p["V0"] + p["C"] * c.options["start_pressure"]
+        volume = c.state("V", "ml", start, "blood volume")
+        c.der(volume, port.q)
+        c.residual(port.p - (volume - p["V0"]) / p["C"])
+        c.output("p", port.p, "mmHg")
+        c.holds_blood(volume, fill_weight=p["C"])
+
+
+class Atrium(Compliance):
+    """A passive atrium: a compliance with unstressed volume (no atrial contraction).
+
+    Same equations and parameters as `Compliance`; kept as its own class so the netlist
+    says what the chamber is. Reference: Ursino 1998 (C_la = 19.23, C_ra = 31.25 ml/mmHg).
+    """
+
+
+class Resistor(OnePort):
+    """A linear (Poiseuille) resistance.
+
+        inlet ──[ R ]── outlet
+
+    Equation: q = (p_in - p_out) / R.
+
+    | parameter | unit      | meaning    |
+    |-----------|-----------|------------|
+    | R         | mmHg*s/ml | resistance |
+    """
+
+    parameters = (ParameterSpec("R", "mmHg*s/ml", "resistance"),)
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        inlet, outlet = self.two_ports(c)
+        c.residual(inlet.q - (inlet.p - outlet.p) / p["R"])
+        c.output("q", inlet.q, "ml/s")
+
+
+class Inertance(OnePort):
+    """A resistance in series with a blood inertance; the flow is a state.
+
+        inlet ──[ R ]──[ L ]── outlet
+
+    Equation: L dq/dt = p_in - p_out - R q.
+
+    | parameter | unit        | meaning    |
+    |-----------|-------------|------------|
+    | R         | mmHg*s/ml   | resistance |
+    | L         | mmHg*s^2/ml | inertance  |
+
+    Option `start_flow` (ml/s).
+    """
+
+    parameters = (
+        ParameterSpec("R", "mmHg*s/ml", "resistance"),
+        ParameterSpec("L", "mmHg*s^2/ml", "inertance"),
+    )
+    options = {"start_flow": 80.0}
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        inlet, outlet = self.two_ports(c)
+        flow = c.state("q", "ml/s", c.options["start_flow"], "flow")
+        c.der(flow, (inlet.p - outlet.p - p["R"] * flow) / p["L"])
+        c.residual(inlet.q - flow)

@@ -1,0 +1,87 @@
+"""The flat, semi-explicit, index-1 hybrid DAE that everything downstream works on.
+
+    dx/dt = ode(t, x, z, u, p, m)      differential states x
+    0     = alg(t, x, z, u, p, m)      algebraic variables z
+    g     = guard(t, x, z, u, p, m)    mode m_i toggles when (2 m_i - 1) g_i crosses below 0
+    y     = out(t, x, z, u, p, m)      named outputs
+    x(0)  = x0(p)                      start state
+
+Modes m are 0/1 values held constant between events: the switched equations of the
+valves and the coronary flows are `if_else(m, ...)`, and a solver that holds m fixed over
+a step and locates the zero of the guard treats every switch as an event.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+
+from hemofmu.components.base import ParameterSpec
+
+
+@dataclass(frozen=True)
+class Dae:
+    """A frozen flat DAE: named symbols, expressions and metadata (units, parameter specs)."""
+
+    t: ca.SX
+    x: ca.SX
+    z: ca.SX
+    u: ca.SX
+    p: ca.SX
+    m: ca.SX
+    ode: ca.SX
+    alg: ca.SX
+    guard: ca.SX
+    y: ca.SX
+    x0: ca.SX
+    z0: ca.SX
+    x_names: tuple[str, ...]
+    z_names: tuple[str, ...]
+    u_names: tuple[str, ...]
+    p_names: tuple[str, ...]
+    m_names: tuple[str, ...]
+    y_names: tuple[str, ...]
+    units: dict[str, str]
+    parameter_specs: dict[str, ParameterSpec]
+    aliases: dict[str, str]
+    blood_volume_name: str = "V_total"
+
+    @property
+    def inputs(self) -> list[ca.SX]:
+        """The common argument list of every DAE function: t, x, z, u, p, m."""
+        return [self.t, self.x, self.z, self.u, self.p, self.m]
+
+    def function(self, name: str, outputs: list[ca.SX], output_names: list[str]) -> ca.Function:
+        """A CasADi Function of (t, x, z, u, p, m) returning `outputs`."""
+        return ca.Function(name, self.inputs, outputs, ["t", "x", "z", "u", "p", "m"], output_names)
+
+    @cached_property
+    def f_dae(self) -> ca.Function:
+        """(t, x, z, u, p, m) -> (ode, alg)."""
+        return self.function("dae", [self.ode, self.alg], ["ode", "alg"])
+
+    @cached_property
+    def f_guard(self) -> ca.Function:
+        """(t, x, z, u, p, m) -> guard values."""
+        return self.function("guard", [self.guard], ["guard"])
+
+    @cached_property
+    def f_output(self) -> ca.Function:
+        """(t, x, z, u, p, m) -> named outputs y."""
+        return self.function("output", [self.y], ["y"])
+
+    @cached_property
+    def f_start(self) -> ca.Function:
+        """p -> (x0, z0): start state and algebraic guess."""
+        return ca.Function("start", [self.p], [self.x0, self.z0], ["p"], ["x0", "z0"])
+
+    def index(self, kind: str, name: str) -> int:
+        """Position of variable `name` among x, z, u, p, m or y (`kind` is that letter)."""
+        names = getattr(self, f"{kind}_names")
+        resolved = self.aliases.get(name, name)
+        try:
+            return names.index(resolved)
+        except ValueError:
+            raise KeyError(f"no {kind} variable named {name!r}") from None

@@ -1,0 +1,95 @@
+"""Hemodynamic indices per beat, averaged over the last beats of a run."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from hemofmu.result import Result
+
+ML_S_TO_L_MIN = 60.0 / 1000.0
+BeatStat = Callable[[np.ndarray, np.ndarray], float]
+
+
+def beat_mean(t: np.ndarray, v: np.ndarray) -> float:
+    """Time average over the beat (trapezoid rule on the possibly uneven grid)."""
+    return float(np.trapezoid(v, t) / (t[-1] - t[0]))
+
+
+def beat_max(t: np.ndarray, v: np.ndarray) -> float:
+    """Largest value in the beat."""
+    return float(np.max(v))
+
+
+def beat_min(t: np.ndarray, v: np.ndarray) -> float:
+    """Smallest value in the beat."""
+    return float(np.min(v))
+
+
+def ejection_fraction(t: np.ndarray, v: np.ndarray) -> float:
+    """(EDV - ESV) / EDV from a ventricular volume trace (ml)."""
+    return float((np.max(v) - np.min(v)) / np.max(v))
+
+
+def stroke_volume(t: np.ndarray, v: np.ndarray) -> float:
+    """Volume (ml) passed in the beat by a flow trace (ml/s)."""
+    return float(np.trapezoid(v, t))
+
+
+def flow_l_min(t: np.ndarray, v: np.ndarray) -> float:
+    """Mean flow over the beat in L/min from ml/s."""
+    return beat_mean(t, v) * ML_S_TO_L_MIN
+
+
+# summary key -> (signal, per-beat statistic); keys whose signal the model lacks are skipped
+BEAT_INDICES: dict[str, tuple[str, BeatStat]] = {
+    "cardiac_output_l_min": ("Q_ao", flow_l_min),
+    "stroke_volume_ml": ("Q_ao", stroke_volume),
+    "lv_ejection_fraction": ("V_lv", ejection_fraction),
+    "lv_edv_ml": ("V_lv", beat_max),
+    "lv_esv_ml": ("V_lv", beat_min),
+    "lv_peak_pressure_mmhg": ("P_lv", beat_max),
+    "rv_ejection_fraction": ("V_rv", ejection_fraction),
+    "rv_output_l_min": ("Q_pu", flow_l_min),
+    "aortic_systolic_mmhg": ("P_as", beat_max),
+    "aortic_diastolic_mmhg": ("P_as", beat_min),
+    "aortic_mean_mmhg": ("P_as", beat_mean),
+    "la_mean_mmhg": ("P_la", beat_mean),
+    "ra_mean_mmhg": ("P_ra", beat_mean),
+    "pa_systolic_mmhg": ("P_ap", beat_max),
+    "pa_diastolic_mmhg": ("P_ap", beat_min),
+    "pa_mean_mmhg": ("P_ap", beat_mean),
+}
+
+
+def per_beat(result: Result, signal: str, stat: BeatStat, beats: int) -> list[float]:
+    """The statistic of `signal` in each of the last `beats` complete beats."""
+    starts = result.beat_starts[-beats - 1:]
+    values = []
+    for a, b in zip(starts[:-1], starts[1:], strict=True):
+        mask = result.window(a, b)
+        values.append(stat(result.t[mask], result[signal][mask]))
+    return values
+
+
+def summarize(result: Result, beats: int = 5) -> dict[str, float | bool | int]:
+    """The summary.json indices, averaged over the last `beats` complete beats."""
+    complete = len(result.beat_starts) - 1
+    if complete < 1:
+        raise ValueError("the run holds no complete beat; simulate at least one heartbeat")
+    beats = min(beats, complete)
+    a, b = result.last_beats(beats)
+    summary: dict[str, float | bool | int] = {"heart_rate_bpm": 60.0 * beats / (b - a)}
+    for key, (signal, stat) in BEAT_INDICES.items():
+        if signal in result.signals:
+            summary[key] = float(np.mean(per_beat(result, signal, stat, beats)))
+    volume = result["V_total"]
+    summary["blood_volume_ml"] = float(volume[-1])
+    summary["blood_volume_drift_ml"] = float(volume[-1] - volume[0])
+    summary["periodic_steady_state"] = bool(result.periodic_steady_state)
+    summary["periodic_change"] = float(result.periodic_change)
+    summary["beats_simulated"] = complete
+    summary["beats_averaged"] = beats
+    summary["valve_events_located"] = result.events_located
+    return summary

@@ -1,0 +1,78 @@
+"""A model ready to run: the flat DAE of a scenario's netlist plus checked parameter values."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from hemofmu.dae import Dae
+from hemofmu.errors import InputError
+from hemofmu.netlist import load_netlist
+from hemofmu.network import flatten
+from hemofmu.parameters import check_entry, load_parameter_file, resolve_values
+from hemofmu.scenarios import Event, Scenario, load_scenario
+
+
+@lru_cache(maxsize=8)
+def dae_of_netlist(path: Path) -> Dae:
+    """Flatten a netlist file (cached: the DAE is frozen)."""
+    return flatten(load_netlist(path))
+
+
+@dataclass(frozen=True)
+class Model:
+    """A scenario's DAE, its parameter vector (in `dae.p_names` order) and its events."""
+
+    scenario: Scenario
+    dae: Dae
+    parameters: np.ndarray
+
+    def value(self, name: str) -> float:
+        """Current value of a parameter by full or short name."""
+        return float(self.parameters[self.dae.index("p", name)])
+
+    def with_values(self, changes: dict[str, float]) -> Model:
+        """A copy with some parameters changed (full or short names), checked like a file."""
+        values = self.parameters.copy()
+        for name, value in changes.items():
+            values[checked_index(self.dae, name, value, "Model.with_values")] = value
+        return Model(self.scenario, self.dae, values)
+
+    @property
+    def events(self) -> tuple[Event, ...]:
+        """Timed parameter changes of the scenario."""
+        return self.scenario.events
+
+
+def checked_index(dae: Dae, name: str, value: float, source: str) -> int:
+    """Index of parameter `name` after checking that `value` is allowed for it."""
+    try:
+        index = dae.index("p", name)
+    except KeyError:
+        raise InputError(source, name, "unknown parameter (not in the model)") from None
+    spec = dae.parameter_specs[dae.p_names[index]]
+    if not math.isfinite(value):
+        raise InputError(source, name, f"value must be finite, got {value}")
+    if spec.positive and value <= 0.0:
+        raise InputError(source, name, f"{spec.description} must be > 0, got {value}")
+    return index
+
+
+def load_model(scenario_name: str, root: Path | None = None) -> Model:
+    """Load and check a scenario, its netlist and parameters, and flatten the model."""
+    scenario = load_scenario(scenario_name, root)
+    dae = dae_of_netlist(scenario.netlist)
+    entries = load_parameter_file(scenario.parameter_file)
+    entries.update(scenario.overrides)
+    values = resolve_values(entries, dae.parameter_specs, dae.aliases)
+    for event in scenario.events:
+        name = dae.aliases.get(event.name, event.name)
+        if name not in dae.parameter_specs:
+            raise InputError(event.entry.origin, event.name, "unknown parameter in event")
+        check_entry(event.name, event.entry, dae.parameter_specs[name])
+    vector = np.array([values[name] for name in dae.p_names])
+    return Model(scenario, dae, vector)

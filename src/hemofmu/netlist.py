@@ -1,0 +1,101 @@
+"""The netlist: which components exist, how their ports and signals connect (data, not code)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from hemofmu.components import REGISTRY
+from hemofmu.components.base import Component
+from hemofmu.errors import InputError
+from hemofmu.parameters import read_toml
+
+NETLIST_KEYS = {"description", "components", "blocks", "connections", "signals", "outputs",
+                "aliases"}
+BLOCK_KEYS = {"description", "components", "connections", "ports"}
+
+
+@dataclass(frozen=True)
+class Instance:
+    """One component in the flat model: its dotted path, class and options."""
+
+    path: str
+    cls: type[Component]
+    options: dict[str, float]
+
+
+@dataclass(frozen=True)
+class Netlist:
+    """A parsed netlist with every reference resolved to full dotted paths."""
+
+    source: str
+    instances: tuple[Instance, ...]
+    connections: tuple[tuple[str, ...], ...]
+    signals: tuple[tuple[str, str], ...]
+    outputs: dict[str, str]
+    aliases: dict[str, str]
+
+
+def _instance(source: str, path: str, raw: object) -> Instance:
+    if not isinstance(raw, dict) or "type" not in raw:
+        raise InputError(source, path, "a component needs a table with a `type`")
+    kind = raw["type"]
+    if kind not in REGISTRY:
+        raise InputError(source, f"{path}.type", f"unknown component type {kind!r}; "
+                         f"known: {', '.join(sorted(REGISTRY))}")
+    cls = REGISTRY[kind]
+    options = dict(cls.options)
+    for key, value in raw.items():
+        if key == "type":
+            continue
+        if key not in cls.options:
+            raise InputError(source, f"{path}.{key}", f"unknown option for {kind}")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(source, f"{path}.{key}", f"option must be a number, got {value!r}")
+        options[key] = float(value)
+    return Instance(path, cls, options)
+
+
+def _pairs(source: str, key: str, raw: object) -> list[list[str]]:
+    if not isinstance(raw, list) or not all(
+        isinstance(item, list) and len(item) >= 2 and all(isinstance(s, str) for s in item)
+        for item in raw
+    ):
+        raise InputError(source, key, "expected a list of [\"a.port\", \"b.port\", ...] lists")
+    return raw
+
+
+def _check_keys(source: str, key: str, table: dict, allowed: set[str]) -> None:
+    unknown = set(table) - allowed
+    if unknown:
+        raise InputError(source, f"{key}{sorted(unknown)[0]}", "unknown key")
+
+
+def load_netlist(path: Path) -> Netlist:
+    """Parse a netlist TOML file into resolved instances and connections."""
+    source = str(path)
+    data = read_toml(path)
+    _check_keys(source, "", data, NETLIST_KEYS)
+    instances = [_instance(source, name, raw) for name, raw in data.get("components", {}).items()]
+    connections: list[tuple[str, ...]] = []
+    exposed: dict[str, str] = {}
+    for block, table in data.get("blocks", {}).items():
+        _check_keys(source, f"blocks.{block}.", table, BLOCK_KEYS)
+        for name, raw in table.get("components", {}).items():
+            instances.append(_instance(source, f"{block}.{name}", raw))
+        for group in _pairs(source, f"blocks.{block}.connections", table.get("connections", [])):
+            connections.append(tuple(f"{block}.{ref}" for ref in group))
+        for port, ref in table.get("ports", {}).items():
+            exposed[f"{block}.{port}"] = f"{block}.{ref}"
+    for group in _pairs(source, "connections", data.get("connections", [])):
+        connections.append(tuple(exposed.get(ref, ref) for ref in group))
+    signals = [(exposed.get(a, a), exposed.get(b, b))
+               for a, b in _pairs(source, "signals", data.get("signals", []))]
+    return Netlist(
+        source=source,
+        instances=tuple(instances),
+        connections=tuple(connections),
+        signals=tuple(signals),
+        outputs=dict(data.get("outputs", {})),
+        aliases=dict(data.get("aliases", {})),
+    )

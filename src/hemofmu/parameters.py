@@ -1,0 +1,99 @@
+"""Parameter files: every value with its unit and source, checked before anything is built."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from hemofmu.components.base import ParameterSpec
+from hemofmu.errors import InputError
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One parameter value: number, unit string, where it came from."""
+
+    value: float
+    unit: str
+    source: str
+    origin: str
+
+
+def normalise_unit(unit: str) -> str:
+    """Unit string without white space, for comparison."""
+    return "".join(unit.split())
+
+
+def read_toml(path: Path) -> dict:
+    """Parse a TOML file; a missing or malformed file is an InputError naming it."""
+    try:
+        with path.open("rb") as handle:
+            return tomllib.load(handle)
+    except FileNotFoundError:
+        raise InputError(str(path), "-", "file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(str(path), "-", f"malformed TOML: {exc}") from None
+
+
+def parse_entry(raw: object, origin: str, key: str) -> Entry:
+    """Check one `{value, unit, source}` table and return it as an Entry."""
+    if not isinstance(raw, dict) or "value" not in raw:
+        raise InputError(origin, key, "expected a table {value = ..., unit = ..., source = ...}")
+    unknown = set(raw) - {"value", "unit", "source"}
+    if unknown:
+        raise InputError(origin, key, f"unknown field(s) {sorted(unknown)}")
+    value = raw["value"]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(origin, key, f"value must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise InputError(origin, key, f"value must be finite, got {value}")
+    unit = raw.get("unit")
+    if not isinstance(unit, str) or not unit.strip():
+        raise InputError(origin, key, "missing unit")
+    return Entry(float(value), unit, str(raw.get("source", "")), origin)
+
+
+def flatten_entries(table: dict, origin: str, prefix: str = "") -> dict[str, Entry]:
+    """Collect `{value, unit}` tables from nested or dotted TOML tables into name -> Entry."""
+    entries: dict[str, Entry] = {}
+    for key, raw in table.items():
+        name = f"{prefix}{key}"
+        if isinstance(raw, dict) and "value" not in raw:
+            entries.update(flatten_entries(raw, origin, f"{name}."))
+        else:
+            entries[name] = parse_entry(raw, origin, name)
+    return entries
+
+
+def load_parameter_file(path: Path) -> dict[str, Entry]:
+    """Read a parameter file: its `[values]` table holds the entries."""
+    data = read_toml(path)
+    if "values" not in data or not isinstance(data["values"], dict):
+        raise InputError(str(path), "values", "missing [values] table")
+    return flatten_entries(data["values"], str(path))
+
+
+def check_entry(name: str, entry: Entry, spec: ParameterSpec) -> None:
+    """Unit and sign checks of one entry against what the model declares."""
+    if normalise_unit(entry.unit) != normalise_unit(spec.unit):
+        raise InputError(entry.origin, name, f"unit {entry.unit!r}, expected {spec.unit!r}")
+    if spec.positive and entry.value <= 0.0:
+        raise InputError(entry.origin, name, f"{spec.description} must be > 0, got {entry.value}")
+
+
+def resolve_values(entries: dict[str, Entry], specs: dict[str, ParameterSpec],
+                   aliases: dict[str, str]) -> dict[str, float]:
+    """Check a full parameter set against the model: no unknown, none missing, units right."""
+    values: dict[str, float] = {}
+    for key, entry in entries.items():
+        name = aliases.get(key, key)
+        if name not in specs:
+            raise InputError(entry.origin, key, "unknown parameter (not in the model)")
+        check_entry(key, entry, specs[name])
+        values[name] = entry.value
+    missing = [name for name in specs if name not in values]
+    if missing:
+        raise InputError("parameter set", missing[0], f"missing value ({len(missing)} missing)")
+    return values

@@ -1,0 +1,98 @@
+"""Scenarios: a netlist, a base parameter set, overrides and timed parameter events."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hemofmu.errors import InputError
+from hemofmu.parameters import Entry, flatten_entries, parse_entry, read_toml
+
+SCENARIO_KEYS = {"description", "extends", "netlist", "parameters", "duration", "overrides",
+                 "events"}
+
+
+@dataclass(frozen=True)
+class Event:
+    """At `time` (s), set parameter `name` to `entry.value`."""
+
+    time: float
+    name: str
+    entry: Entry
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run needs from the models folder, already parsed and merged."""
+
+    name: str
+    description: str
+    netlist: Path
+    parameter_file: Path
+    duration: float
+    overrides: dict[str, Entry] = field(default_factory=dict)
+    events: tuple[Event, ...] = ()
+
+
+def models_root() -> Path:
+    """The `models/` folder of this checkout."""
+    return Path(__file__).resolve().parents[2] / "models"
+
+
+def scenario_names(root: Path | None = None) -> list[str]:
+    """Names of all scenario files in `models/scenarios/`."""
+    folder = (root or models_root()) / "scenarios"
+    return sorted(path.stem for path in folder.glob("*.toml"))
+
+
+def parse_events(raw: object, origin: str) -> tuple[Event, ...]:
+    """Check the `[[events]]` array of tables."""
+    if not isinstance(raw, list):
+        raise InputError(origin, "events", "expected an array of tables [[events]]")
+    events = []
+    for k, item in enumerate(raw):
+        key = f"events[{k}]"
+        if not isinstance(item, dict) or not {"time", "parameter", "value", "unit"} <= set(item):
+            raise InputError(origin, key, "needs time, parameter, value and unit")
+        time = item["time"]
+        if isinstance(time, bool) or not isinstance(time, int | float) or not time >= 0.0:
+            raise InputError(origin, f"{key}.time", f"must be a number >= 0, got {time!r}")
+        entry = parse_entry({f: item[f] for f in ("value", "unit", "source") if f in item},
+                            origin, f"{key}.{item['parameter']}")
+        events.append(Event(float(time), str(item["parameter"]), entry))
+    return tuple(sorted(events, key=lambda e: e.time))
+
+
+def load_scenario(name: str, root: Path | None = None, _seen: tuple[str, ...] = ()) -> Scenario:
+    """Read `models/scenarios/NAME.toml`, following `extends` to its parent scenario."""
+    root = root or models_root()
+    path = root / "scenarios" / f"{name}.toml"
+    if not path.is_file():
+        known = ", ".join(scenario_names(root))
+        raise InputError(str(path), name, f"unknown scenario (known: {known})")
+    if name in _seen:
+        raise InputError(str(path), "extends", f"circular extends through {name!r}")
+    data = read_toml(path)
+    unknown = set(data) - SCENARIO_KEYS
+    if unknown:
+        raise InputError(str(path), sorted(unknown)[0], "unknown key in scenario")
+    parent = load_scenario(data["extends"], root, (*_seen, name)) if "extends" in data else None
+    overrides = dict(parent.overrides) if parent else {}
+    overrides.update(flatten_entries(data.get("overrides", {}), str(path)))
+    events = (parent.events if parent else ()) + parse_events(data.get("events", []), str(path))
+    duration = data.get("duration", parent.duration if parent else 60.0)
+    if isinstance(duration, bool) or not isinstance(duration, int | float) or duration <= 0:
+        raise InputError(str(path), "duration", f"must be a positive number, got {duration!r}")
+    netlist = data.get("netlist", parent.netlist.stem if parent else "circulation")
+    parameters = data.get("parameters", parent.parameter_file.stem if parent else None)
+    if parameters is None:
+        raise InputError(str(path), "parameters", "missing base parameter set")
+    return Scenario(
+        name=name,
+        description=str(data.get("description", parent.description if parent else "")),
+        netlist=root / f"{netlist}.toml",
+        parameter_file=root / "parameters" / f"{parameters}.toml",
+        duration=float(duration),
+        overrides=overrides,
+        events=tuple(sorted(events, key=lambda e: e.time)),
+    )

@@ -1,0 +1,259 @@
+"""Reference simulator: CasADi IDAS on the flat DAE, with every mode switch located as an event.
+
+Between events the modes m are held fixed, so IDAS sees a smooth DAE. After each stretch
+the guards are checked at the output points; the first sign change is located by
+Illinois regula falsi on the switching time (integrating from the last output point),
+the mode toggles there, the algebraics are re-solved, and integration restarts. The
+result cannot chatter and does not depend on the output grid beyond the event tolerance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import casadi as ca
+import numpy as np
+
+from hemofmu.dae import Dae
+from hemofmu.model import Model
+from hemofmu.result import Result
+from hemofmu.scenarios import Event
+
+PHASE_STATE = "pacemaker.phase"
+HEART_RATE = "HR"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """How to run: maximum duration (s), stop at periodic steady state, grid and tolerances."""
+
+    duration: float
+    until_periodic: bool = True
+    periodic_tolerance: float = 1e-3
+    min_beats: int = 3
+    output_interval: float = 2e-3
+    rtol: float = 1e-9
+    atol: float = 1e-9
+    event_time_tolerance: float = 1e-10
+    record_from: float = 0.0
+    events: tuple[Event, ...] = field(default_factory=tuple)
+
+
+class SimulationError(RuntimeError):
+    """The reference solver could not continue (IDAS or the algebraic solve failed)."""
+
+
+class ReferenceSolver:
+    """IDAS integrators and algebraic solvers built once for one DAE."""
+
+    def __init__(self, dae: Dae, rtol: float, atol: float) -> None:
+        self.dae = dae
+        self.rtol = rtol
+        self.atol = atol
+        tau, t0, h = ca.SX.sym("tau"), ca.SX.sym("t0"), ca.SX.sym("h")
+        time = t0 + tau * h
+        ode = ca.substitute(dae.ode, dae.t, time) * h
+        alg = ca.substitute(dae.alg, dae.t, time)
+        self._scaled = {"t": tau, "x": dae.x, "z": dae.z,
+                        "p": ca.vertcat(dae.p, dae.u, dae.m, t0, h), "ode": ode, "alg": alg}
+        residual = ca.Function("alg", [dae.z, ca.vertcat(dae.t, dae.x, dae.u, dae.p, dae.m)],
+                               [dae.alg])
+        self.solve_z = ca.rootfinder("solve_z", "newton", residual,
+                                     {"abstol": 1e-12, "max_iter": 50, "error_on_fail": True})
+        self.guard_map = dae.f_guard
+        self._integrators: dict[int, ca.Function] = {}
+
+    def integrator(self, points: int) -> ca.Function:
+        """IDAS over tau in [0, 1] with `points` equally spaced outputs (cached per count)."""
+        if points not in self._integrators:
+            grid = list(np.linspace(0.0, 1.0, points + 1)[1:])
+            self._integrators[points] = ca.integrator(
+                f"idas{points}", "idas", self._scaled, 0.0, grid,
+                {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 100000,
+                 "calc_ic": False})
+        return self._integrators[points]
+
+    def consistent_z(self, t: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
+                     p: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """Solve the algebraic equations for z at fixed t, x, u, p, m."""
+        if self.dae.z.numel() == 0:
+            return z
+        try:
+            return np.asarray(self.solve_z(z, np.concatenate([[t], x, u, p, m]))).ravel()
+        except RuntimeError as exc:
+            raise SimulationError(f"algebraic equations not solvable at t = {t:.6f} s") from exc
+
+    def signed_guards(self, t: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
+                      p: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """(2 m - 1) * guard: all >= 0 while the modes are consistent."""
+        g = np.asarray(self.guard_map(t, x, z, u, p, m)).ravel()
+        return (2.0 * m - 1.0) * g
+
+    def consistent_modes(self, t: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
+                         p: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Toggle inconsistent modes until all signed guards are >= 0; returns (m, z)."""
+        m = m.copy()
+        for _ in range(4 * len(m) + 2):
+            z = self.consistent_z(t, x, z, u, p, m)
+            wrong = self.signed_guards(t, x, z, u, p, m) < 0.0
+            if not wrong.any():
+                return m, z
+            m[np.argmax(wrong)] = 1.0 - m[np.argmax(wrong)]
+        raise SimulationError(f"no consistent valve modes at t = {t:.6f} s")
+
+    def advance(self, t0: float, h: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
+                p: np.ndarray, m: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
+        """Integrate [t0, t0 + h] with fixed modes: states and algebraics at the points."""
+        try:
+            out = self.integrator(points)(x0=x, z0=z, p=np.concatenate([p, u, m, [t0, h]]))
+        except RuntimeError as exc:
+            raise SimulationError(f"IDAS failed on [{t0:.6f}, {t0 + h:.6f}] s") from exc
+        return np.asarray(out["xf"]).reshape(len(x), points), \
+            np.asarray(out["zf"]).reshape(len(z), points)
+
+
+@dataclass
+class Trace:
+    """Points recorded during a run (columns of t, x, z, p, m)."""
+
+    t: list[float] = field(default_factory=list)
+    x: list[np.ndarray] = field(default_factory=list)
+    z: list[np.ndarray] = field(default_factory=list)
+    p: list[np.ndarray] = field(default_factory=list)
+    m: list[np.ndarray] = field(default_factory=list)
+
+    def add(self, t: float, x: np.ndarray, z: np.ndarray, p: np.ndarray, m: np.ndarray) -> None:
+        """Record one point."""
+        self.t.append(t)
+        self.x.append(x)
+        self.z.append(z)
+        self.p.append(p.copy())
+        self.m.append(m.copy())
+
+
+@dataclass
+class State:
+    """The hybrid state of a run at time t."""
+
+    t: float
+    x: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    p: np.ndarray
+    m: np.ndarray
+
+
+def _locate(solver: ReferenceSolver, s: State, h: float, tol: float) -> State:
+    """Illinois regula falsi for the first guard zero in (s.t, s.t + h]: the state just past it."""
+    def phi(dt: float) -> tuple[float, np.ndarray, np.ndarray]:
+        x, z = solver.advance(s.t, dt, s.x, s.z, s.u, s.p, s.m, 1)
+        return float(np.min(solver.signed_guards(s.t + dt, x[:, 0], z[:, 0], s.u, s.p, s.m))), \
+            x[:, 0], z[:, 0]
+
+    a, fa = 0.0, float(np.min(solver.signed_guards(s.t, s.x, s.z, s.u, s.p, s.m)))
+    b = h
+    fb, xb, zb = phi(b)
+    side = 0
+    while b - a > tol:
+        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        c = min(max(c, a + 0.1 * tol), b - 0.1 * tol)
+        fc, xc, zc = phi(c)
+        if fc < 0.0:
+            b, fb, xb, zb = c, fc, xc, zc
+            fa = fa * 0.5 if side == -1 else fa
+            side = -1
+        else:
+            a, fa = c, fc
+            fb = fb * 0.5 if side == 1 else fb
+            side = 1
+    return State(s.t + b, xb, zb, s.u, s.p, s.m)
+
+
+def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol: float,
+                 trace: Trace) -> tuple[State, int]:
+    """Integrate to t_end, locating and applying every mode switch; returns (state, #events)."""
+    located = 0
+    while t_end - s.t > 1e-12:
+        span = t_end - s.t
+        n = max(1, int(round(span / dt)))
+        xs, zs = solver.advance(s.t, span, s.x, s.z, s.u, s.p, s.m, n)
+        times = s.t + span * np.arange(1, n + 1) / n
+        crossed = None
+        for k in range(n):
+            if np.min(solver.signed_guards(times[k], xs[:, k], zs[:, k], s.u, s.p, s.m)) < 0:
+                crossed = k
+                break
+            trace.add(times[k], xs[:, k], zs[:, k], s.p, s.m)
+        if crossed is None:
+            return State(t_end, xs[:, -1], zs[:, -1], s.u, s.p, s.m), located
+        if crossed > 0:
+            s = State(times[crossed - 1], xs[:, crossed - 1], zs[:, crossed - 1], s.u, s.p, s.m)
+        s = _locate(solver, s, times[crossed] - s.t, tol)
+        m, z = solver.consistent_modes(s.t, s.x, s.z, s.u, s.p, s.m)
+        s = State(s.t, s.x, z, s.u, s.p, m)
+        trace.add(s.t, s.x, s.z, s.p, s.m)
+        located += 1
+    return s, located
+
+
+def _beat_end(dae: Dae, s: State) -> float:
+    """Time (s) at which the cardiac phase reaches its next whole beat."""
+    phase = s.x[dae.index("x", PHASE_STATE)]
+    rate = s.p[dae.index("p", HEART_RATE)] / 60.0
+    return s.t + (np.floor(phase + 1e-9) + 1.0 - phase) / rate
+
+
+def _to_result(dae: Dae, trace: Trace, beats: list[float], periodic: bool, change: float,
+               located: int, applied: list[tuple[float, str, float]]) -> Result:
+    n = len(trace.t)
+    columns = [np.array(trace.t)[None, :], np.array(trace.x).T, np.array(trace.z).T,
+               np.zeros((dae.u.numel(), n)), np.array(trace.p).T, np.array(trace.m).T]
+    y = np.asarray(dae.f_output.map(n)(*columns))
+    signals = {name: y[i] for i, name in enumerate(dae.y_names)}
+    signals.update({name: columns[1][i] for i, name in enumerate(dae.x_names)})
+    signals.update({name: columns[2][i] for i, name in enumerate(dae.z_names)})
+    signals.update({name: columns[5][i] for i, name in enumerate(dae.m_names)})
+    units = {name: dae.units.get(name, "") for name in signals}
+    return Result(np.array(trace.t), signals, units, beats, periodic, change, located, applied)
+
+
+def simulate(model: Model, experiment: Experiment) -> Result:
+    """Run the reference solver from the model's start state (see module docstring)."""
+    dae = model.dae
+    solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)
+    p = model.parameters.copy()
+    x0, z0 = (np.asarray(v).ravel() for v in dae.f_start(p))
+    u = np.zeros(dae.u.numel())
+    m, z = solver.consistent_modes(0.0, x0, z0, u, p, np.zeros(dae.m.numel()))
+    s = State(0.0, x0, z, u, p, m)
+    trace = Trace()
+    trace.add(s.t, s.x, s.z, s.p, s.m)
+    pending = sorted(model.events + experiment.events, key=lambda e: e.time)
+    last_event = pending[-1].time if pending else 0.0
+    moving = [i for i, name in enumerate(dae.x_names) if name != PHASE_STATE]
+    beats, beat_states = [0.0], [x0[moving]]
+    periodic, change, located, applied = False, float("inf"), 0, []
+    while experiment.duration - s.t > 1e-9:
+        beat_end = _beat_end(dae, s)
+        next_event = pending[0].time if pending else np.inf
+        t_stop = min(beat_end, next_event, experiment.duration)
+        s, count = _run_stretch(solver, s, t_stop, experiment.output_interval,
+                                experiment.event_time_tolerance, trace)
+        located += count
+        while pending and pending[0].time <= s.t + 1e-9:
+            event = pending.pop(0)
+            p = s.p.copy()
+            p[dae.index("p", event.name)] = event.entry.value
+            m, z = solver.consistent_modes(s.t, s.x, s.z, s.u, p, s.m)
+            s = State(s.t, s.x, z, s.u, p, m)
+            trace.add(s.t, s.x, s.z, s.p, s.m)
+            applied.append((s.t, event.name, event.entry.value))
+        if abs(s.t - beat_end) < 1e-9:
+            beats.append(s.t)
+            beat_states.append(s.x[moving])
+            change = float(np.max(np.abs(beat_states[-1] - beat_states[-2])))
+            settled = change < experiment.periodic_tolerance and s.t >= last_event
+            if settled and len(beats) > experiment.min_beats:
+                periodic = True
+                if experiment.until_periodic:
+                    break
+    return _to_result(dae, trace, beats, periodic, change, located, applied)
