@@ -9,6 +9,7 @@ result cannot chatter and does not depend on the output grid beyond the event to
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
@@ -216,8 +217,9 @@ def _to_result(dae: Dae, trace: Trace, beats: list[float], periodic: bool, chang
     return Result(np.array(trace.t), signals, units, beats, periodic, change, located, applied)
 
 
-def simulate(model: Model, experiment: Experiment) -> Result:
-    """Run the reference solver from the model's start state (see module docstring)."""
+def simulate(model: Model, experiment: Experiment,
+             progress: Callable[[float], None] | None = None) -> Result:
+    """Run the reference solver from the model's start state; `progress(t)` after each beat."""
     dae = model.dae
     solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)
     p = model.parameters.copy()
@@ -248,6 +250,8 @@ def simulate(model: Model, experiment: Experiment) -> Result:
             trace.add(s.t, s.x, s.z, s.p, s.m)
             applied.append((s.t, event.name, event.entry.value))
         if abs(s.t - beat_end) < 1e-9:
+            if progress is not None:
+                progress(s.t)
             beats.append(s.t)
             beat_states.append(s.x[moving])
             change = float(np.max(np.abs(beat_states[-1] - beat_states[-2])))

@@ -1,0 +1,94 @@
+"""The `hemofmu` command: list scenarios, simulate one, run the demo report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from hemofmu.errors import InputError
+from hemofmu.scenarios import load_scenario, scenario_names
+
+TABLE_KEYS = (
+    ("cardiac_output_l_min", "cardiac output", "L/min"),
+    ("aortic_systolic_mmhg", "aortic systolic", "mmHg"),
+    ("aortic_diastolic_mmhg", "aortic diastolic", "mmHg"),
+    ("aortic_mean_mmhg", "aortic mean", "mmHg"),
+    ("la_mean_mmhg", "left atrial mean", "mmHg"),
+    ("ra_mean_mmhg", "right atrial mean", "mmHg"),
+    ("pa_systolic_mmhg", "pulmonary arterial systolic", "mmHg"),
+    ("pa_diastolic_mmhg", "pulmonary arterial diastolic", "mmHg"),
+    ("lv_ejection_fraction", "LV ejection fraction", "-"),
+    ("blood_volume_drift_ml", "blood volume drift", "ml"),
+)
+
+
+def format_table(summary: dict) -> str:
+    """A short text table of the main indices of one summary."""
+    lines = [f"{label:<30} {summary[key]:>10.3f} {unit}" for key, label, unit in TABLE_KEYS
+             if key in summary]
+    lines.append(f"{'periodic steady state':<30} {summary['periodic_steady_state']!s:>10} "
+                 f"({summary['beats_simulated']} beats)")
+    return "\n".join(lines)
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    """Print every scenario with its description."""
+    for name in scenario_names():
+        print(f"{name:<10} {load_scenario(name).description}")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Simulate one scenario and write its outputs."""
+    from hemofmu.runner import run_scenario, write_run
+
+    run = run_scenario(args.scenario, args.duration)
+    out = Path(args.out) if args.out else Path("out") / args.scenario
+    write_run(out, run)
+    print(format_table(run.summary))
+    print(f"wrote {out}/summary.json, timeseries.csv, waveforms.png, pv_loops.png")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Simulate every scenario and write the report under the output folder."""
+    from hemofmu.report import build_report
+
+    report = build_report(Path(args.out))
+    print(f"wrote {report}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of the `hemofmu` command."""
+    top = argparse.ArgumentParser(prog="hemofmu", description=__doc__)
+    sub = top.add_subparsers(dest="command", required=True)
+    sub.add_parser("scenarios", help="list the scenarios").set_defaults(func=cmd_scenarios)
+    sim = sub.add_parser("simulate", help="simulate a scenario")
+    sim.add_argument("scenario")
+    sim.add_argument("--duration", type=float, help="simulate exactly S seconds (default: "
+                     "until periodic steady state, at most the scenario's duration)")
+    sim.add_argument("--out", help="output folder (default out/SCENARIO)")
+    sim.set_defaults(func=cmd_simulate)
+    demo = sub.add_parser("demo", help="simulate every scenario and write a report")
+    demo.add_argument("--out", default="out")
+    demo.set_defaults(func=cmd_demo)
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: exit code 0 on success, 2 on bad input (one message, nothing written)."""
+    args = parser().parse_args(argv)
+    if getattr(args, "duration", None) is not None and not args.duration > 0:
+        print("hemofmu: error: --duration: must be a positive number of seconds", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except InputError as exc:
+        print(f"hemofmu: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

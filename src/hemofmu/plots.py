@@ -1,0 +1,77 @@
+"""Figures: pressure waveforms, PV loops and the paper's Fig. 2 (PNG via matplotlib Agg)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from hemofmu.result import Result  # noqa: E402
+
+
+def _last(result: Result, beats: int) -> tuple:
+    a, b = result.last_beats(beats)
+    mask = result.window(a, b)
+    return result.t[mask] - a, mask
+
+
+def plot_waveforms(result: Result, path: Path, title: str, beats: int = 3) -> None:
+    """Left and right heart pressures (mmHg) and valve flows (ml/s) over the last beats."""
+    t, mask = _last(result, beats)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    for name in ("P_lv", "P_as", "P_la"):
+        axes[0].plot(t, result[name][mask], label=name)
+    for name in ("P_rv", "P_ap", "P_ra"):
+        axes[1].plot(t, result[name][mask], label=name)
+    for name in ("Q_ao", "Q_mi", "Q_pu", "Q_tr"):
+        axes[2].plot(t, result[name][mask], label=name)
+    axes[0].set_ylabel("left heart, mmHg")
+    axes[1].set_ylabel("right heart, mmHg")
+    axes[2].set_ylabel("valve flow, ml/s")
+    axes[2].set_xlabel("time in window, s")
+    for ax in axes:
+        ax.legend(loc="upper right", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_pv_loops(results: dict[str, Result], path: Path) -> None:
+    """Left and right ventricular pressure-volume loops of the last beat, one line per run."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    for label, result in results.items():
+        _, mask = _last(result, 1)
+        axes[0].plot(result["V_lv"][mask], result["P_lv"][mask], label=label)
+        axes[1].plot(result["V_rv"][mask], result["P_rv"][mask], label=label)
+    for ax, side in zip(axes, ("left", "right"), strict=True):
+        ax.set_xlabel(f"{side} ventricular volume, ml")
+        ax.set_ylabel(f"{side} ventricular pressure, mmHg")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_fig2(results: dict[str, Result], path: Path, beats: int = 3) -> None:
+    """The paper's Fig. 2: atrial P_la and arterial P_as pressure (mmHg) for each condition."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for label, result in results.items():
+        t, mask = _last(result, beats)
+        axes[0].plot(t, result["P_la"][mask], label=label)
+        axes[1].plot(t, result["P_as"][mask], label=label)
+    axes[0].set_ylabel("P_la, mmHg")
+    axes[1].set_ylabel("P_as, mmHg")
+    axes[1].set_xlabel("time in window, s")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[0].set_title("Atrial and arterial pressure (paper Fig. 2)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

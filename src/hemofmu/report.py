@@ -1,0 +1,52 @@
+"""The demo report: every scenario simulated, the paper's figures and a table of indices."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hemofmu.outputs import write_outputs
+from hemofmu.plots import plot_fig2, plot_pv_loops
+from hemofmu.runner import Run, run_scenario, write_run
+from hemofmu.scenarios import scenario_names
+
+REPORT_KEYS = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic_mmhg",
+               "aortic_mean_mmhg", "la_mean_mmhg", "ra_mean_mmhg", "pa_systolic_mmhg",
+               "pa_diastolic_mmhg", "pa_mean_mmhg", "lv_ejection_fraction",
+               "rv_ejection_fraction", "lv_edv_ml", "blood_volume_drift_ml",
+               "periodic_steady_state", "beats_simulated")
+FIG2_SCENARIOS = ("normal", "lhf", "lvad")
+
+
+def index_table(runs: dict[str, Run]) -> str:
+    """A Markdown table: one row per index, one column per scenario."""
+    names = list(runs)
+    lines = ["| index | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for key in REPORT_KEYS:
+        cells = []
+        for name in names:
+            value = runs[name].summary.get(key, "")
+            cells.append(f"{value:.3f}" if isinstance(value, float) else str(value))
+        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def build_report(out: Path) -> Path:
+    """Simulate every scenario into out/SCENARIO/ and write out/report.md with figures."""
+    runs = {name: run_scenario(name) for name in scenario_names()}
+    for name, run in runs.items():
+        write_run(out / name, run)
+    fig2 = {name: runs[name].result for name in FIG2_SCENARIOS if name in runs}
+    text = "\n".join([
+        "# hemofmu demo report", "",
+        "Every scenario simulated with the reference solver (CasADi IDAS, valve switches "
+        "located as events) to periodic steady state; indices averaged over the last 5 beats.",
+        "", index_table(runs), "",
+        "![Fig. 2: P_la and P_as](fig2_pressures.png)", "",
+        "![PV loops](pv_loops.png)", "",
+    ])
+    write_outputs(out, {
+        "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
+        "pv_loops.png": lambda p: plot_pv_loops({n: r.result for n, r in runs.items()}, p),
+        "report.md": lambda p: p.write_text(text),
+    })
+    return out / "report.md"

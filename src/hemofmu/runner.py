@@ -1,0 +1,48 @@
+"""Running a scenario end to end: load, simulate with progress, summarise, write outputs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from hemofmu.indices import summarize
+from hemofmu.model import Model, load_model
+from hemofmu.outputs import json_writer, timeseries_columns, write_outputs
+from hemofmu.plots import plot_pv_loops, plot_waveforms
+from hemofmu.result import Result
+from hemofmu.simulate import Experiment, simulate
+
+
+@dataclass(frozen=True)
+class Run:
+    """A finished scenario run."""
+
+    model: Model
+    result: Result
+    summary: dict
+
+
+def run_scenario(name: str, duration: float | None = None, show_progress: bool = True,
+                 root: Path | None = None) -> Run:
+    """Simulate scenario `name` to periodic steady state (or `duration` s, if given)."""
+    model = load_model(name, root)
+    total = duration if duration is not None else model.scenario.duration
+    experiment = Experiment(duration=total, until_periodic=duration is None)
+    with tqdm(total=round(total, 1), unit="s", desc=name, disable=not show_progress,
+              leave=False) as bar:
+        result = simulate(model, experiment, progress=lambda t: bar.update(round(t, 1) - bar.n))
+    return Run(model, result, summarize(result))
+
+
+def write_run(folder: Path, run: Run) -> list[Path]:
+    """summary.json, timeseries.csv and PNG figures of one run into `folder`."""
+    name = run.model.scenario.name
+    title = f"{name}: {run.model.scenario.description}"
+    return write_outputs(folder, {
+        "summary.json": json_writer({"scenario": name, **run.summary}),
+        "timeseries.csv": lambda p: run.result.write_csv(p, timeseries_columns(run.result)),
+        "waveforms.png": lambda p: plot_waveforms(run.result, p, title),
+        "pv_loops.png": lambda p: plot_pv_loops({name: run.result}, p),
+    })
