@@ -1,0 +1,97 @@
+"""Building the FMU: generate C from the Dae, compile the shared object, zip the .fmu."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import fmpy
+import numpy as np
+
+from hemofmu.codegen.kernel import RADAU_C, generate_kernel, kernel_functions
+from hemofmu.codegen.render import model_description, model_header
+from hemofmu.codegen.variables import variable_table
+from hemofmu.dae import Dae
+from hemofmu.errors import InputError
+
+RUNTIME = Path(__file__).parent / "runtime"
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=",
+          "-std=c99", "-D_DEFAULT_SOURCE")
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """What to build: a DAE with its parameter values, a name, the FMI types."""
+
+    dae: Dae
+    parameters: np.ndarray
+    identifier: str
+    description: str
+    fmi_types: tuple[str, ...] = ("cs", "me")
+    input_starts: tuple[tuple[str, float], ...] = ()
+
+
+def kernel_sizes(dae: Dae) -> dict[str, int]:
+    """Array sizes for hm_model.h, including the CasADi work-array maxima."""
+    functions = kernel_functions(dae)
+    return {
+        "nx": dae.x.numel(), "nz": dae.z.numel(), "nu": dae.u.numel(), "np": dae.p.numel(),
+        "nm": dae.m.numel(), "ny": dae.y.numel(), "nstage": len(RADAU_C),
+        "sz_arg": max(f.sz_arg() for f in functions), "sz_res": max(f.sz_res() for f in functions),
+        "sz_iw": max(f.sz_iw() for f in functions), "sz_w": max(f.sz_w() for f in functions),
+    }
+
+
+def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
+    """Write all C sources into `folder`; returns (guid, modelDescription text)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    generate_kernel(spec.dae, "hm_kernel.c", str(folder))
+    table = variable_table(spec.dae, spec.parameters, dict(spec.input_starts))
+    digest = hashlib.sha256((folder / "hm_kernel.c").read_bytes())
+    digest.update(repr([(v.name, v.vr, v.start, v.variability) for v in table]).encode())
+    digest.update(spec.identifier.encode())
+    guid = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"
+    (folder / "hm_model.h").write_text(model_header(table, kernel_sizes(spec.dae), guid))
+    for source in RUNTIME.iterdir():
+        shutil.copy(source, folder / source.name)
+    for header in FMI_HEADERS:
+        shutil.copy(Path(fmpy.__file__).parent / "c-code" / header, folder / header)
+    xml = model_description(table, spec.identifier, guid, spec.description, spec.fmi_types,
+                            spec.dae.m.numel())
+    return guid, xml
+
+
+def compile_shared(sources: Path, target: Path) -> None:
+    """gcc the sources into a shared object exporting only the fmi2 functions."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    files = sorted(str(p) for p in sources.glob("*.c"))
+    command = ["gcc", *CFLAGS, f"-I{sources}", *files, "-o", str(target), "-lm"]
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"C compilation failed:\n{done.stderr}")
+
+
+def build_fmu(spec: FmuSpec, out: Path) -> Path:
+    """Generate, compile and zip the FMU to `out` (written only when complete)."""
+    if not spec.identifier.isidentifier():
+        raise InputError("build-fmu", spec.identifier, "model identifier must be a C identifier")
+    with tempfile.TemporaryDirectory(prefix="hemofmu-fmu-") as scratch:
+        root = Path(scratch)
+        guid, xml = write_sources(spec, root / "sources")
+        (root / "modelDescription.xml").write_text(xml)
+        compile_shared(root / "sources", root / "binaries" / "linux64" / f"{spec.identifier}.so")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        partial = out.with_suffix(".fmu.part")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+            for path in sorted(root.rglob("*")):
+                if path.is_file():
+                    archive.write(path, path.relative_to(root).as_posix())
+        partial.replace(out)
+    return out

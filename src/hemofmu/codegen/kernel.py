@@ -1,0 +1,86 @@
+"""The CasADi functions that make up the generated C kernel of an FMU.
+
+All are SX functions of the flat Dae, so the generated C is plain straight-line code with
+no solver machinery; the hand-written runtime (runtime/*.c) does Newton, LU, the Radau
+IIA step and event location on top of them.
+
+    hm_start(p)                       -> x0, z0
+    hm_dae(t, x, z, u, p, m)          -> ode, alg
+    hm_alg(t, x, z, u, p, m)          -> alg, d alg / d z (dense)
+    hm_guard(t, x, z, u, p, m)        -> g
+    hm_output(t, x, z, u, p, m)       -> y
+    hm_stage(w, t0, h, x0, u, p, m)   -> R: the 2-stage Radau IIA equations in w
+    hm_stage_jac(same)                -> dR/dw (dense, column-major)
+    hm_sens(t, x, z, u, p, m)         -> d[y; ode]/d[x; u] with z eliminated (dense)
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from hemofmu.dae import Dae
+
+# Radau IIA, 2 stages, order 3, stiffly accurate (the last stage is the step's end).
+RADAU_C = (1.0 / 3.0, 1.0)
+RADAU_A = ((5.0 / 12.0, -1.0 / 12.0), (3.0 / 4.0, 1.0 / 4.0))
+
+
+def stage_functions(dae: Dae) -> tuple[ca.Function, ca.Function]:
+    """hm_stage, hm_stage_jac: residual and Jacobian of the Radau IIA stage equations in w = [X1 Z1 X2 Z2]."""
+    nx, nz = dae.x.numel(), dae.z.numel()
+    w = ca.SX.sym("w", len(RADAU_C) * (nx + nz))
+    t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
+    x0 = ca.SX.sym("x0", nx)
+    stages = [(w[k * (nx + nz): k * (nx + nz) + nx], w[k * (nx + nz) + nx: (k + 1) * (nx + nz)])
+              for k in range(len(RADAU_C))]
+    slopes, constraints = [], []
+    for c, (xk, zk) in zip(RADAU_C, stages, strict=True):
+        ode, alg = dae.f_dae(t0 + c * h, xk, zk, dae.u, dae.p, dae.m)
+        slopes.append(ode)
+        constraints.append(alg)
+    residual = []
+    for row, (xk, _), alg in zip(RADAU_A, stages, constraints, strict=True):
+        residual += [xk - x0 - h * sum(a * f for a, f in zip(row, slopes, strict=True)), alg]
+    r = ca.vertcat(*residual)
+    names = ["w", "t0", "h", "x0", "u", "p", "m"]
+    inputs = [w, t0, h, x0, dae.u, dae.p, dae.m]
+    return (ca.Function("hm_stage", inputs, [r], names, ["r"]),
+            ca.Function("hm_stage_jac", inputs, [ca.densify(ca.jacobian(r, w))], names, ["J"]))
+
+
+def sensitivity_function(dae: Dae) -> ca.Function:
+    """hm_sens: total derivative of outputs and state derivatives w.r.t. states and inputs.
+
+    The algebraics are eliminated by the implicit function theorem,
+    dz/dv = -(d alg/dz)^-1 d alg/dv, with the (small) linear solve done symbolically.
+    """
+    known = ca.vertcat(dae.x, dae.u)
+    unknown = ca.vertcat(dae.y, dae.ode)
+    direct = ca.jacobian(unknown, known)
+    if dae.z.numel():
+        dz = -ca.solve(ca.jacobian(dae.alg, dae.z), ca.jacobian(dae.alg, known))
+        direct = direct + ca.jacobian(unknown, dae.z) @ dz
+    return dae.function("hm_sens", [ca.densify(direct)], ["J"])
+
+
+def kernel_functions(dae: Dae) -> list[ca.Function]:
+    """Every function the runtime calls, named as the C symbols it expects."""
+    return [
+        ca.Function("hm_start", [dae.p], [dae.x0, ca.SX(dae.z0)], ["p"], ["x0", "z0"]),
+        dae.function("hm_dae", [dae.ode, dae.alg], ["ode", "alg"]),
+        dae.function("hm_alg", [dae.alg, ca.densify(ca.jacobian(dae.alg, dae.z))],
+                     ["alg", "J"]),
+        dae.function("hm_guard", [dae.guard], ["g"]),
+        dae.function("hm_output", [dae.y], ["y"]),
+        *stage_functions(dae),
+        sensitivity_function(dae),
+    ]
+
+
+def generate_kernel(dae: Dae, filename: str, folder: str) -> None:
+    """Write `folder/filename` (C) and its header from the kernel functions."""
+    generator = ca.CodeGenerator(filename, {"with_header": True, "casadi_real": "double",
+                                            "casadi_int": "long long int"})
+    for function in kernel_functions(dae):
+        generator.add(function)
+    generator.generate(folder + "/")

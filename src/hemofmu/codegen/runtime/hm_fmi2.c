@@ -1,0 +1,526 @@
+/* hemofmu runtime: the FMI 2.0 interface (co-simulation and model exchange).
+ *
+ * Value references are laid out in contiguous blocks (see hm_model.h): parameters,
+ * solver settings, inputs, outputs, states, state derivatives. Every fmi2 function of the
+ * standard is exported; the call-order checks follow the FMI 2.0 state machine.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "hm_runtime.h"
+
+enum { S_INSTANTIATED = 1, S_INIT = 2, S_STEP = 4, S_EVENT = 8, S_CONT = 16, S_TERMINATED = 32,
+       S_ERROR = 64 };
+#define S_RUNNING (S_STEP | S_EVENT | S_CONT)
+#define S_AFTER_INST (S_INIT | S_RUNNING | S_TERMINATED)
+#define S_ANY (S_INSTANTIATED | S_AFTER_INST)
+#define STATE_MAGIC 0x686d666dU
+
+static void logmsg(hm_instance *inst, fmi2Status status, const char *category,
+                   const char *fmt, ...) {
+    char text[HM_MSG + 128];
+    va_list args;
+    if (!inst->cb || !inst->cb->logger) return;
+    if (status == fmi2OK && !inst->logging_on) return;
+    va_start(args, fmt);
+    vsnprintf(text, sizeof text, fmt, args);
+    va_end(args);
+    inst->cb->logger(inst->cb->componentEnvironment, inst->name, status, category, "%s", text);
+}
+
+static int allowed(hm_instance *inst, const char *fn, int states) {
+    if (!inst) return 0;
+    if (inst->fmi_state & states) return 1;
+    logmsg(inst, fmi2Error, "logStatusError", "%s: not allowed in the current state", fn);
+    return 0;
+}
+
+static fmi2Status fail(hm_instance *inst, fmi2Status status) {
+    logmsg(inst, status, "logStatusError", "%s", inst->msg);
+    if (status == fmi2Error) inst->fmi_state = S_ERROR;
+    return status;
+}
+
+static void set_defaults(hm_instance *inst) {
+    memset(&inst->d, 0, sizeof inst->d);
+    memcpy(inst->d.p, HM_P_START, sizeof(double) * HM_NP);
+    if (HM_NU) memcpy(inst->d.u, HM_U_START, sizeof(double) * HM_NU);
+    inst->d.step = HM_STEP_START;
+    inst->d.tolerance = HM_TOL_START;
+    inst->d.dirty = 1;
+}
+
+/* ---- instance life cycle ---- */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
+                              fmi2String location, const fmi2CallbackFunctions *cb,
+                              fmi2Boolean visible, fmi2Boolean logging_on) {
+    (void)location; (void)visible;
+    if (!cb || !cb->allocateMemory || !cb->freeMemory) return NULL;
+    if (!guid || strcmp(guid, HM_GUID) != 0) {
+        if (cb->logger)
+            cb->logger(cb->componentEnvironment, name ? name : "?", fmi2Error, "logStatusError",
+                       "fmi2Instantiate: wrong GUID %s, expected %s", guid ? guid : "(null)",
+                       HM_GUID);
+        return NULL;
+    }
+    hm_instance *inst = cb->allocateMemory(1, sizeof(hm_instance));
+    if (!inst) return NULL;
+    memset(inst, 0, sizeof *inst);
+    inst->cb = cb;
+    inst->type = type;
+    inst->logging_on = logging_on;
+    snprintf(inst->name, sizeof inst->name, "%s", name ? name : "hemofmu");
+    set_defaults(inst);
+    inst->fmi_state = S_INSTANTIATED;
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    hm_instance *inst = c;
+    if (inst) inst->cb->freeMemory(inst);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
+                               const fmi2String categories[]) {
+    hm_instance *inst = c;
+    (void)n; (void)categories;
+    if (!allowed(inst, "fmi2SetDebugLogging", S_ANY)) return fmi2Error;
+    inst->logging_on = on;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_defined, fmi2Real tol,
+                               fmi2Real start, fmi2Boolean stop_defined, fmi2Real stop) {
+    hm_instance *inst = c;
+    (void)stop_defined; (void)stop;
+    if (!allowed(inst, "fmi2SetupExperiment", S_INSTANTIATED)) return fmi2Error;
+    if (tol_defined && tol > 0.0 && tol < inst->d.tolerance) inst->d.tolerance = tol;
+    inst->d.t = start;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2EnterInitializationMode", S_INSTANTIATED)) return fmi2Error;
+    inst->fmi_state = S_INIT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2ExitInitializationMode", S_INIT)) return fmi2Error;
+    if (hm_initialize(inst) != HM_OK) return fail(inst, fmi2Error);
+    inst->d.last_good_t = inst->d.t;
+    inst->fmi_state = inst->type == fmi2CoSimulation ? S_STEP : S_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2Terminate", S_INIT | S_RUNNING)) return fmi2Error;
+    inst->fmi_state = S_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    hm_instance *inst = c;
+    if (!inst) return fmi2Error;
+    set_defaults(inst);
+    inst->fmi_state = S_INSTANTIATED;
+    return fmi2OK;
+}
+
+/* ---- values ---- */
+static int ensure_current(hm_instance *inst) {
+    if (inst->fmi_state == S_INIT) return hm_initialize(inst);
+    return hm_refresh(inst);
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                       fmi2Real value[]) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2GetReal", S_AFTER_INST)) return fmi2Error;
+    if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
+    hm_outputs(inst);
+    hm_derivatives(inst);
+    for (size_t i = 0; i < n; i++) {
+        fmi2ValueReference r = vr[i];
+        if (r < HM_VR_STEP) value[i] = inst->d.p[r - HM_VR_P];
+        else if (r == HM_VR_STEP) value[i] = inst->d.step;
+        else if (r == HM_VR_TOL) value[i] = inst->d.tolerance;
+        else if (r < HM_VR_Y) value[i] = inst->d.u[r - HM_VR_U];
+        else if (r < HM_VR_X) value[i] = inst->y[r - HM_VR_Y];
+        else if (r < HM_VR_DX) value[i] = inst->d.x[r - HM_VR_X];
+        else if (r < HM_VR_END) value[i] = inst->xdot[r - HM_VR_DX];
+        else {
+            logmsg(inst, fmi2Error, "logStatusError", "fmi2GetReal: unknown value reference %u", r);
+            return fmi2Error;
+        }
+    }
+    return fmi2OK;
+}
+
+static int check_value(hm_instance *inst, fmi2ValueReference r, double v) {
+    const char *name = r < HM_VR_END ? HM_VR_NAMES[r] : "?";
+    if (!isfinite(v)) {
+        snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g is not finite", name, v);
+        return HM_FAIL;
+    }
+    if (r < HM_VR_STEP) {
+        int k = (int)(r - HM_VR_P);
+        if (HM_P_POSITIVE[k] && !(v > 0.0)) {
+            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g must be > 0", name, v);
+            return HM_FAIL;
+        }
+        if (v > HM_P_MAX[k]) {
+            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g exceeds its maximum %g", name, v,
+                     HM_P_MAX[k]);
+            return HM_FAIL;
+        }
+        if (!HM_P_TUNABLE[k] && (inst->fmi_state & S_RUNNING)) {
+            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s is fixed after initialization", name);
+            return HM_FAIL;
+        }
+        return HM_OK;
+    }
+    if (r == HM_VR_STEP || r == HM_VR_TOL) {
+        if (!(v > 0.0) || (inst->fmi_state & S_RUNNING)) {
+            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s must be > 0 and set before "
+                     "initialization ends", name);
+            return HM_FAIL;
+        }
+        return HM_OK;
+    }
+    if (r >= HM_VR_U && r < HM_VR_Y) return HM_OK;
+    snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s (value reference %u) cannot be set", name, r);
+    return HM_FAIL;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                       const fmi2Real value[]) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2SetReal", S_INSTANTIATED | S_INIT | S_RUNNING)) return fmi2Error;
+    for (size_t i = 0; i < n; i++)
+        if (check_value(inst, vr[i], value[i]) != HM_OK) {
+            logmsg(inst, fmi2Error, "logStatusError", "%s", inst->msg);
+            return fmi2Error;  /* nothing was changed */
+        }
+    for (size_t i = 0; i < n; i++) {
+        fmi2ValueReference r = vr[i];
+        if (r < HM_VR_STEP) inst->d.p[r - HM_VR_P] = value[i];
+        else if (r == HM_VR_STEP) inst->d.step = value[i];
+        else if (r == HM_VR_TOL) inst->d.tolerance = value[i];
+        else inst->d.u[r - HM_VR_U] = value[i];
+    }
+    inst->d.dirty = 1;
+    return fmi2OK;
+}
+
+static fmi2Status no_such(hm_instance *inst, const char *fn, size_t n) {
+    if (n == 0) return fmi2OK;
+    logmsg(inst, fmi2Error, "logStatusError", "%s: the model has no such variables", fn);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                          fmi2Integer value[]) {
+    (void)vr; (void)value; return no_such(c, "fmi2GetInteger", n);
+}
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                          fmi2Boolean value[]) {
+    (void)vr; (void)value; return no_such(c, "fmi2GetBoolean", n);
+}
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                         fmi2String value[]) {
+    (void)vr; (void)value; return no_such(c, "fmi2GetString", n);
+}
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                          const fmi2Integer value[]) {
+    (void)vr; (void)value; return no_such(c, "fmi2SetInteger", n);
+}
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                          const fmi2Boolean value[]) {
+    (void)vr; (void)value; return no_such(c, "fmi2SetBoolean", n);
+}
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                         const fmi2String value[]) {
+    (void)vr; (void)value; return no_such(c, "fmi2SetString", n);
+}
+
+/* ---- FMU state ---- */
+typedef struct { unsigned magic; unsigned size; char guid[64]; hm_data d; } hm_saved;
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2GetFMUstate", S_AFTER_INST)) return fmi2Error;
+    hm_saved *s = *state ? *state : inst->cb->allocateMemory(1, sizeof(hm_saved));
+    if (!s) return fmi2Error;
+    s->magic = STATE_MAGIC;
+    s->size = sizeof(hm_saved);
+    snprintf(s->guid, sizeof s->guid, "%s", HM_GUID);
+    s->d = inst->d;
+    *state = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    hm_instance *inst = c;
+    const hm_saved *s = state;
+    if (!allowed(inst, "fmi2SetFMUstate", S_AFTER_INST)) return fmi2Error;
+    if (!s || s->magic != STATE_MAGIC || s->size != sizeof(hm_saved) ||
+        strcmp(s->guid, HM_GUID) != 0) {
+        logmsg(inst, fmi2Error, "logStatusError", "fmi2SetFMUstate: not a state of this FMU");
+        return fmi2Error;
+    }
+    inst->d = s->d;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    hm_instance *inst = c;
+    if (!inst || !state) return fmi2Error;
+    if (*state) inst->cb->freeMemory(*state);
+    *state = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    (void)c; (void)state;
+    *size = sizeof(hm_saved);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[],
+                                 size_t size) {
+    hm_instance *inst = c;
+    if (!inst || !state || size < sizeof(hm_saved)) return fmi2Error;
+    memcpy(bytes, state, sizeof(hm_saved));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
+                                   fmi2FMUstate *state) {
+    hm_instance *inst = c;
+    hm_saved probe;
+    if (!inst) return fmi2Error;
+    if (size != sizeof(hm_saved)) {
+        logmsg(inst, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %zu bytes, expected"
+               " %zu", size, sizeof(hm_saved));
+        return fmi2Error;
+    }
+    memcpy(&probe, bytes, sizeof probe);
+    if (probe.magic != STATE_MAGIC || strcmp(probe.guid, HM_GUID) != 0) {
+        logmsg(inst, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: not a state of "
+               "this FMU");
+        return fmi2Error;
+    }
+    hm_saved *s = inst->cb->allocateMemory(1, sizeof(hm_saved));
+    if (!s) return fmi2Error;
+    *s = probe;
+    *state = s;
+    return fmi2OK;
+}
+
+/* ---- directional derivatives: unknowns = outputs or derivatives, knowns = states/inputs ---- */
+static int sens_row(fmi2ValueReference r) {
+    if (r >= HM_VR_Y && r < HM_VR_X) return (int)(r - HM_VR_Y);
+    if (r >= HM_VR_DX && r < HM_VR_END) return HM_NY + (int)(r - HM_VR_DX);
+    return -1;
+}
+
+static int sens_col(fmi2ValueReference r) {
+    if (r >= HM_VR_X && r < HM_VR_DX) return (int)(r - HM_VR_X);
+    if (r >= HM_VR_U && r < HM_VR_Y) return HM_NX + (int)(r - HM_VR_U);
+    return -1;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference unknown[],
+                                        size_t n_unknown, const fmi2ValueReference known[],
+                                        size_t n_known, const fmi2Real dv_known[],
+                                        fmi2Real dv_unknown[]) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2GetDirectionalDerivative", S_AFTER_INST)) return fmi2Error;
+    if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
+    hm_sensitivities(inst);
+    for (size_t i = 0; i < n_unknown; i++) {
+        int row = sens_row(unknown[i]);
+        if (row < 0) {
+            logmsg(inst, fmi2Error, "logStatusError", "fmi2GetDirectionalDerivative: value "
+                   "reference %u is not an output or derivative", unknown[i]);
+            return fmi2Error;
+        }
+        double sum = 0.0;
+        for (size_t j = 0; j < n_known; j++) {
+            int col = sens_col(known[j]);
+            if (col < 0) {
+                logmsg(inst, fmi2Error, "logStatusError", "fmi2GetDirectionalDerivative: value "
+                       "reference %u is not a state or input", known[j]);
+                return fmi2Error;
+            }
+            sum += inst->sens[row + col * HM_NS_ROWS] * dv_known[j];
+        }
+        dv_unknown[i] = sum;
+    }
+    return fmi2OK;
+}
+
+/* ---- co-simulation ---- */
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    (void)vr; (void)order; (void)value;
+    return no_such(c, "fmi2SetRealInputDerivatives", n);
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr; (void)order; (void)value;
+    return no_such(c, "fmi2GetRealOutputDerivatives", n);
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior) {
+    hm_instance *inst = c;
+    (void)no_prior;
+    if (!allowed(inst, "fmi2DoStep", S_STEP)) return fmi2Error;
+    if (fabs(t - inst->d.t) > 1e-9 * (1.0 + fabs(t))) {
+        logmsg(inst, fmi2Error, "logStatusError", "fmi2DoStep: communication point %.12g s is "
+               "not the current time %.12g s", t, inst->d.t);
+        return fmi2Error;
+    }
+    if (!(h >= 0.0) || !isfinite(h)) {
+        logmsg(inst, fmi2Error, "logStatusError", "fmi2DoStep: step %g s is not >= 0", h);
+        return fmi2Error;
+    }
+    hm_data backup = inst->d;
+    if (hm_advance(inst, t + h) != HM_OK) {
+        double reached = inst->d.last_good_t;
+        inst->d = backup;
+        inst->d.last_good_t = reached;
+        return fail(inst, fmi2Discard);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    hm_instance *inst = c;
+    logmsg(inst, fmi2Error, "logStatusError", "fmi2CancelStep: doStep is synchronous");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status *value) {
+    (void)c; (void)kind; *value = fmi2OK; return fmi2OK;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value) {
+    hm_instance *inst = c;
+    if (!inst || kind != fmi2LastSuccessfulTime) return fmi2Discard;
+    *value = inst->d.last_good_t;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Integer *value) {
+    (void)c; (void)kind; (void)value; return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value) {
+    (void)c; (void)kind; (void)value; return fmi2Discard;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2String *value) {
+    (void)c; (void)kind; (void)value; return fmi2Discard;
+}
+
+/* ---- model exchange ---- */
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2EnterEventMode", S_EVENT | S_CONT)) return fmi2Error;
+    inst->fmi_state = S_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2NewDiscreteStates", S_EVENT)) return fmi2Error;
+    double before[HM_ARR(HM_NM)];
+    memcpy(before, inst->d.m, sizeof before);
+    inst->d.dirty = 1;
+    if (hm_refresh(inst) != HM_OK) return fail(inst, fmi2Error);
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = memcmp(before, inst->d.m, sizeof before) != 0;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2EnterContinuousTimeMode", S_EVENT)) return fmi2Error;
+    inst->fmi_state = S_CONT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean no_set_prior,
+                                       fmi2Boolean *enter_event_mode, fmi2Boolean *terminate) {
+    hm_instance *inst = c;
+    (void)no_set_prior;
+    if (!allowed(inst, "fmi2CompletedIntegratorStep", S_CONT)) return fmi2Error;
+    *enter_event_mode = fmi2False;
+    *terminate = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2SetTime", S_EVENT | S_CONT)) return fmi2Error;
+    inst->d.t = t;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2SetContinuousStates", S_EVENT | S_CONT)) return fmi2Error;
+    if (nx != HM_NX) return no_such(inst, "fmi2SetContinuousStates", 1);
+    memcpy(inst->d.x, x, sizeof(double) * HM_NX);
+    return hm_solve_z(inst) == HM_OK ? fmi2OK : fail(inst, fmi2Error);
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2GetContinuousStates", S_AFTER_INST)) return fmi2Error;
+    if (nx != HM_NX) return no_such(inst, "fmi2GetContinuousStates", 1);
+    if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
+    memcpy(x, inst->d.x, sizeof(double) * HM_NX);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2GetDerivatives", S_AFTER_INST)) return fmi2Error;
+    if (nx != HM_NX) return no_such(inst, "fmi2GetDerivatives", 1);
+    if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
+    hm_derivatives(inst);
+    memcpy(dx, inst->xdot, sizeof(double) * HM_NX);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real g[], size_t ni) {
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2GetEventIndicators", S_AFTER_INST)) return fmi2Error;
+    if (ni != HM_NM) return no_such(inst, "fmi2GetEventIndicators", 1);
+    if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
+    if (HM_NM) hm_guards(inst, g);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real nominal[], size_t nx) {
+    (void)c;
+    for (size_t i = 0; i < nx; i++) nominal[i] = 1.0;
+    return fmi2OK;
+}

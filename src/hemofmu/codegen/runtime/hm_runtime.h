@@ -1,0 +1,72 @@
+/* hemofmu runtime: the model-independent part of every generated FMU.
+ *
+ * The generated files hm_model.h (sizes, value references, parameter metadata, GUID) and
+ * hm_kernel.c/.h (CasADi functions) describe the model; this runtime is never edited per
+ * model. All numerical state of an instance lives in hm_data, so FMU state save/restore
+ * and serialisation are plain copies and reproduce a continuation bit for bit.
+ */
+#ifndef HM_RUNTIME_H
+#define HM_RUNTIME_H
+
+#include "fmi2Functions.h"
+#include "hm_model.h"
+#include "hm_kernel.h"
+
+#define HM_NW (HM_NSTAGE * (HM_NX + HM_NZ))
+#define HM_NS_ROWS (HM_NY + HM_NX)
+#define HM_NS_COLS (HM_NX + HM_NU)
+#define HM_ARR(n) ((n) > 0 ? (n) : 1)
+#define HM_MSG 512
+
+typedef struct {
+    double t;
+    double x[HM_ARR(HM_NX)];
+    double z[HM_ARR(HM_NZ)];
+    double u[HM_ARR(HM_NU)];
+    double p[HM_ARR(HM_NP)];
+    double m[HM_ARR(HM_NM)];
+    double step;          /* internal step (s): steps end on multiples of it, events, comm points */
+    double tolerance;     /* Newton tolerance, relative and absolute */
+    double last_good_t;   /* fmi2LastSuccessfulTime */
+    int dirty;            /* parameters/inputs/states changed: re-solve z and the modes */
+    int lu_valid;         /* cached stage-Jacobian factorisation usable */
+    double lu_h;
+    double lu_m[HM_ARR(HM_NM)];
+    double lu[HM_NW * HM_NW];
+    int piv[HM_NW];
+    double counters[4];   /* steps, Newton iterations, factorisations, events */
+} hm_data;
+
+typedef struct {
+    hm_data d;
+    int fmi_state;
+    fmi2Type type;
+    int logging_on;
+    char name[128];
+    const fmi2CallbackFunctions *cb;
+    /* scratch for CasADi calls and the solver; not part of the FMU state */
+    const double *arg[HM_SZ_ARG];
+    double *res[HM_SZ_RES];
+    long long int iw[HM_ARR(HM_SZ_IW)];
+    double w[HM_ARR(HM_SZ_W)];
+    double stage_w[HM_NW], stage_r[HM_NW], stage_j[HM_NW * HM_NW];
+    double sens[HM_ARR(HM_NS_ROWS * HM_NS_COLS)];
+    double y[HM_ARR(HM_NY)];
+    double xdot[HM_ARR(HM_NX)];
+    char msg[HM_MSG];
+} hm_instance;
+
+enum { HM_OK = 0, HM_FAIL = 1 };
+
+/* solver (hm_solver.c): each returns HM_OK, or HM_FAIL with inst->msg set */
+int hm_initialize(hm_instance *inst);
+int hm_solve_z(hm_instance *inst);
+int hm_consistent_modes(hm_instance *inst);
+int hm_advance(hm_instance *inst, double t_end);
+int hm_refresh(hm_instance *inst);
+void hm_outputs(hm_instance *inst);
+void hm_derivatives(hm_instance *inst);
+void hm_guards(hm_instance *inst, double *g);
+void hm_sensitivities(hm_instance *inst);
+
+#endif

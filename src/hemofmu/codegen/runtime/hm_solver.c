@@ -1,0 +1,305 @@
+/* hemofmu runtime: Newton, LU, the Radau IIA step and event location.
+ *
+ * Co-simulation integrates the hybrid DAE with the 2-stage Radau IIA method (order 3,
+ * L-stable, stiffly accurate), modes held fixed within a step. After each step the signed
+ * guards (2 m - 1) g are checked; if one is negative the switching time is located by
+ * Illinois regula falsi on the step length (each trial a full Newton solve, the first
+ * trial from the collocation polynomial), the step is cut there, the mode toggles and
+ * the algebraics are re-solved. Steps end on multiples of `step`, so the grid, and the
+ * result, do not depend on where the master's communication points fall.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "hm_runtime.h"
+
+#define MAX_NEWTON 10
+#define MAX_HALVINGS 12
+#define EVENT_TIME_TOL 1e-10
+
+static const double RADAU_C[2] = {1.0 / 3.0, 1.0};
+
+/* ---- dense LU with partial pivoting, column-major ---- */
+static int lu_factor(int n, double *a, int *piv) {
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        double best = fabs(a[k + k * n]);
+        for (int i = k + 1; i < n; i++)
+            if (fabs(a[i + k * n]) > best) { best = fabs(a[i + k * n]); p = i; }
+        piv[k] = p;
+        if (best == 0.0 || !isfinite(best)) return HM_FAIL;
+        if (p != k)
+            for (int j = 0; j < n; j++) {
+                double tmp = a[k + j * n]; a[k + j * n] = a[p + j * n]; a[p + j * n] = tmp;
+            }
+        double inv = 1.0 / a[k + k * n];
+        for (int i = k + 1; i < n; i++) a[i + k * n] *= inv;
+        for (int j = k + 1; j < n; j++) {
+            double f = a[k + j * n];
+            if (f != 0.0)
+                for (int i = k + 1; i < n; i++) a[i + j * n] -= a[i + k * n] * f;
+        }
+    }
+    return HM_OK;
+}
+
+static void lu_solve(int n, const double *a, const int *piv, double *b) {
+    for (int k = 0; k < n; k++)  /* rows were swapped whole: permute b first (LAPACK getrs) */
+        if (piv[k] != k) { double tmp = b[k]; b[k] = b[piv[k]]; b[piv[k]] = tmp; }
+    for (int k = 0; k < n; k++)
+        for (int i = k + 1; i < n; i++) b[i] -= a[i + k * n] * b[k];
+    for (int k = n - 1; k >= 0; k--) {
+        b[k] /= a[k + k * n];
+        for (int i = 0; i < k; i++) b[i] -= a[i + k * n] * b[k];
+    }
+}
+
+/* ---- CasADi calls: args (t, x, z, u, p, m) ---- */
+typedef int (*casadi_fn)(const double **, double **, long long int *, double *, int);
+
+static void call_model(hm_instance *inst, casadi_fn f, double t, const double *x,
+                       const double *z, double *out0, double *out1) {
+    inst->arg[0] = &t; inst->arg[1] = x; inst->arg[2] = z;
+    inst->arg[3] = inst->d.u; inst->arg[4] = inst->d.p; inst->arg[5] = inst->d.m;
+    inst->res[0] = out0; inst->res[1] = out1;
+    f(inst->arg, inst->res, inst->iw, inst->w, 0);
+}
+
+static double scaled_norm(int n, const double *dx, const double *x, double tol) {
+    double worst = 0.0;
+    for (int i = 0; i < n; i++) {
+        double e = fabs(dx[i]) / (tol * (1.0 + fabs(x[i])));
+        if (!(e <= worst)) worst = e;  /* also catches NaN */
+    }
+    return worst;
+}
+
+/* ---- algebraic equations at fixed t, x, m ---- */
+int hm_solve_z(hm_instance *inst) {
+    hm_data *d = &inst->d;
+    double r[HM_ARR(HM_NZ)], jac[HM_ARR(HM_NZ * HM_NZ)];
+    int piv[HM_ARR(HM_NZ)];
+    if (HM_NZ == 0) return HM_OK;
+    for (int it = 0; it < 50; it++) {
+        call_model(inst, hm_alg, d->t, d->x, d->z, r, jac);
+        if (lu_factor(HM_NZ, jac, piv) != HM_OK) break;
+        lu_solve(HM_NZ, jac, piv, r);
+        for (int i = 0; i < HM_NZ; i++) d->z[i] -= r[i];
+        if (scaled_norm(HM_NZ, r, d->z, 1e-3 * d->tolerance) < 1.0) return HM_OK;
+    }
+    snprintf(inst->msg, HM_MSG, "algebraic equations (ventricle pressures) not solvable at "
+             "t = %.9g s", d->t);
+    return HM_FAIL;
+}
+
+void hm_guards(hm_instance *inst, double *g) {
+    call_model(inst, hm_guard, inst->d.t, inst->d.x, inst->d.z, g, NULL);
+}
+
+static double min_signed_guard(hm_instance *inst, double t, const double *x, const double *z,
+                               int *which) {
+    double g[HM_ARR(HM_NM)], worst = INFINITY;
+    if (HM_NM == 0) return worst;
+    call_model(inst, hm_guard, t, x, z, g, NULL);
+    for (int i = 0; i < HM_NM; i++) {
+        double s = (2.0 * inst->d.m[i] - 1.0) * g[i];
+        if (s < worst) { worst = s; if (which) *which = i; }
+    }
+    return worst;
+}
+
+int hm_consistent_modes(hm_instance *inst) {
+    hm_data *d = &inst->d;
+    for (int k = 0; k < 4 * HM_NM + 2; k++) {
+        int which = -1;
+        if (hm_solve_z(inst) != HM_OK) return HM_FAIL;
+        if (min_signed_guard(inst, d->t, d->x, d->z, &which) >= 0.0) return HM_OK;
+        d->m[which] = 1.0 - d->m[which];
+        d->counters[3] += 1.0;
+    }
+    snprintf(inst->msg, HM_MSG, "no consistent valve/flow-direction modes at t = %.9g s", d->t);
+    return HM_FAIL;
+}
+
+int hm_initialize(hm_instance *inst) {
+    hm_data *d = &inst->d;
+    inst->arg[0] = d->p;
+    inst->res[0] = d->x; inst->res[1] = d->z;
+    hm_start(inst->arg, inst->res, inst->iw, inst->w, 0);
+    for (int i = 0; i < HM_NM; i++) d->m[i] = 0.0;
+    d->lu_valid = 0;
+    d->dirty = 0;
+    return hm_consistent_modes(inst);
+}
+
+int hm_refresh(hm_instance *inst) {
+    if (!inst->d.dirty) return HM_OK;
+    inst->d.dirty = 0;
+    inst->d.lu_valid = 0;
+    return hm_consistent_modes(inst);
+}
+
+/* ---- one Radau IIA step of length h from d->(t, x, z); stages into inst->stage_w ---- */
+static int factor_stage_jacobian(hm_instance *inst, double h) {
+    hm_data *d = &inst->d;
+    inst->arg[0] = inst->stage_w; inst->arg[1] = &d->t; inst->arg[2] = &h; inst->arg[3] = d->x;
+    inst->arg[4] = d->u; inst->arg[5] = d->p; inst->arg[6] = d->m;
+    inst->res[0] = d->lu;
+    hm_stage_jac(inst->arg, inst->res, inst->iw, inst->w, 0);
+    d->counters[2] += 1.0;
+    d->lu_valid = lu_factor(HM_NW, d->lu, d->piv) == HM_OK;
+    d->lu_h = h;
+    memcpy(d->lu_m, d->m, sizeof d->lu_m);
+    return d->lu_valid ? HM_OK : HM_FAIL;
+}
+
+static int lu_usable(const hm_data *d, double h) {
+    return d->lu_valid && fabs(h - d->lu_h) <= 1e-3 * d->lu_h &&
+           memcmp(d->lu_m, d->m, sizeof d->lu_m) == 0;
+}
+
+/* Simplified Newton with the cached factorisation; when it converges slowly it switches
+ * to full Newton (a fresh factorisation at every iterate) for the rest of the solve. */
+static int newton_stages(hm_instance *inst, double h) {
+    hm_data *d = &inst->d;
+    double *w = inst->stage_w, *r = inst->stage_r;
+    double previous = INFINITY;
+    int full = 0;
+    for (int it = 0; it < 2 * MAX_NEWTON; it++) {
+        if ((full || !lu_usable(d, h)) && factor_stage_jacobian(inst, h) != HM_OK)
+            return HM_FAIL;
+        inst->arg[0] = w; inst->arg[1] = &d->t; inst->arg[2] = &h; inst->arg[3] = d->x;
+        inst->arg[4] = d->u; inst->arg[5] = d->p; inst->arg[6] = d->m;
+        inst->res[0] = r;
+        hm_stage(inst->arg, inst->res, inst->iw, inst->w, 0);
+        lu_solve(HM_NW, d->lu, d->piv, r);
+        for (int i = 0; i < HM_NW; i++) w[i] -= r[i];
+        d->counters[1] += 1.0;
+        double err = scaled_norm(HM_NW, r, w, d->tolerance);
+        if (err < 1.0) return HM_OK;
+        if (!isfinite(err)) return HM_FAIL;
+        if (err > 0.25 * previous) full = 1;
+        previous = err;
+    }
+    return HM_FAIL;
+}
+
+static void initial_stages(hm_instance *inst) {
+    for (int k = 0; k < HM_NSTAGE; k++) {
+        memcpy(inst->stage_w + k * (HM_NX + HM_NZ), inst->d.x, HM_NX * sizeof(double));
+        memcpy(inst->stage_w + k * (HM_NX + HM_NZ) + HM_NX, inst->d.z, HM_NZ * sizeof(double));
+    }
+}
+
+/* stage solve from the current point with length h; on success the end point is in the
+ * last stage of inst->stage_w */
+static int try_step(hm_instance *inst, double h) {
+    initial_stages(inst);
+    return newton_stages(inst, h);
+}
+
+static const double *end_x(const hm_instance *inst) {
+    return inst->stage_w + (HM_NSTAGE - 1) * (HM_NX + HM_NZ);
+}
+
+static double end_guard(hm_instance *inst, double h) {
+    const double *x = end_x(inst);
+    return min_signed_guard(inst, inst->d.t + h, x, x + HM_NX, NULL);
+}
+
+/* theta in (0, 1] where the collocation polynomial's guard first goes negative */
+static double interpolated_root(hm_instance *inst, double h) {
+    const double *w = inst->stage_w;
+    double xi[HM_ARR(HM_NX + HM_NZ)], lo = 0.0, hi = 1.0;
+    double c1 = RADAU_C[0];
+    for (int it = 0; it < 40; it++) {
+        double th = 0.5 * (lo + hi);
+        double l0 = (th - c1) * (th - 1.0) / (c1 * 1.0);
+        double l1 = th * (th - 1.0) / (c1 * (c1 - 1.0));
+        double l2 = th * (th - c1) / (1.0 - c1);
+        for (int i = 0; i < HM_NX; i++)
+            xi[i] = l0 * inst->d.x[i] + l1 * w[i] + l2 * w[HM_NX + HM_NZ + i];
+        for (int i = 0; i < HM_NZ; i++)
+            xi[HM_NX + i] = l0 * inst->d.z[i] + l1 * w[HM_NX + i] + l2 * w[2 * HM_NX + HM_NZ + i];
+        if (min_signed_guard(inst, inst->d.t + th * h, xi, xi + HM_NX, NULL) < 0.0) hi = th;
+        else lo = th;
+    }
+    return hi;
+}
+
+/* locate the first guard zero in (0, h]; leaves the step to just past it in stage_w */
+static int locate_event(hm_instance *inst, double h, double *h_event) {
+    double a = 0.0, fa = min_signed_guard(inst, inst->d.t, inst->d.x, inst->d.z, NULL);
+    double b = h, fb = end_guard(inst, h);
+    double trial = interpolated_root(inst, h) * h;
+    int side = 0;
+    for (int it = 0; it < 60 && b - a > EVENT_TIME_TOL; it++) {
+        double c = it == 0 ? trial : b - fb * (b - a) / (fb - fa);
+        if (!(c > a + 0.1 * EVENT_TIME_TOL && c < b - 0.1 * EVENT_TIME_TOL)) c = 0.5 * (a + b);
+        if (try_step(inst, c) != HM_OK) return HM_FAIL;
+        double fc = end_guard(inst, c);
+        if (fc < 0.0) {
+            b = c; fb = fc;
+            if (side == -1) fa *= 0.5;
+            side = -1;
+        } else {
+            a = c; fa = fc;
+            if (side == 1) fb *= 0.5;
+            side = 1;
+        }
+    }
+    *h_event = b;
+    return try_step(inst, b);
+}
+
+static void accept(hm_instance *inst, double h) {
+    const double *w = end_x(inst);
+    memcpy(inst->d.x, w, HM_NX * sizeof(double));
+    memcpy(inst->d.z, w + HM_NX, HM_NZ * sizeof(double));
+    inst->d.t += h;
+    inst->d.counters[0] += 1.0;
+}
+
+static int step_once(hm_instance *inst, double h) {
+    for (int k = 0; k < MAX_HALVINGS; k++, h *= 0.5) {
+        if (try_step(inst, h) != HM_OK) continue;
+        if (end_guard(inst, h) < 0.0) {
+            double h_event;
+            if (locate_event(inst, h, &h_event) != HM_OK) continue;
+            accept(inst, h_event);
+            return hm_consistent_modes(inst);
+        }
+        accept(inst, h);
+        return HM_OK;
+    }
+    snprintf(inst->msg, HM_MSG, "Newton did not converge at t = %.9g s even with step %.3g s",
+             inst->d.t, h);
+    return HM_FAIL;
+}
+
+int hm_advance(hm_instance *inst, double t_end) {
+    hm_data *d = &inst->d;
+    if (hm_refresh(inst) != HM_OK) return HM_FAIL;
+    while (t_end - d->t > 1e-12 * (1.0 + fabs(t_end))) {
+        double grid = (floor(d->t / d->step + 1e-7) + 1.0) * d->step;
+        double target = grid < t_end ? grid : t_end;
+        if (step_once(inst, target - d->t) != HM_OK) return HM_FAIL;
+        d->last_good_t = d->t;
+    }
+    d->t = t_end;
+    return HM_OK;
+}
+
+void hm_outputs(hm_instance *inst) {
+    call_model(inst, hm_output, inst->d.t, inst->d.x, inst->d.z, inst->y, NULL);
+}
+
+void hm_derivatives(hm_instance *inst) {
+    double alg[HM_ARR(HM_NZ)];
+    call_model(inst, hm_dae, inst->d.t, inst->d.x, inst->d.z, inst->xdot, alg);
+}
+
+void hm_sensitivities(hm_instance *inst) {
+    call_model(inst, hm_sens, inst->d.t, inst->d.x, inst->d.z, inst->sens, NULL);
+}

@@ -1,0 +1,94 @@
+"""The FMI variable table: one list renders modelDescription.xml and the C header.
+
+Value references are contiguous blocks, in this order: parameters (Dae p order), the two
+solver settings, inputs u, outputs y, states x, state derivatives. The C runtime only
+knows the block offsets, so XML and C cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hemofmu.dae import Dae
+
+SOLVER_SETTINGS = (
+    ("solver.step", "s", 1e-3, "internal step of the Radau IIA solver (steps end on its multiples)"),
+    ("solver.tolerance", "1", 1e-8, "Newton tolerance (relative and absolute)"),
+)
+HEART_RATE_MAX = 300.0
+
+
+@dataclass(frozen=True)
+class FmiVariable:
+    """One FMI ScalarVariable."""
+
+    name: str
+    vr: int
+    kind: str  # parameter, solver, input, output, state, derivative
+    causality: str
+    variability: str
+    unit: str
+    description: str
+    start: float | None = None
+    initial: str | None = None
+    derivative_of: int | None = None  # 1-based index of the state, for derivatives
+    positive: bool = False
+    maximum: float = math.inf
+
+
+def fmi_name(dae: Dae, name: str) -> str:
+    """The FMI name of a parameter: its short alias if it has one, else its dotted path."""
+    short = {target: alias for alias, target in dae.aliases.items()}
+    return short.get(name, name)
+
+
+def variable_table(dae: Dae, values: np.ndarray, input_starts: dict[str, float]) -> list[FmiVariable]:
+    """Every FMI variable of the model, in value-reference order."""
+    table: list[FmiVariable] = []
+
+    def add(**fields: object) -> None:
+        table.append(FmiVariable(vr=len(table), **fields))
+
+    for name, value in zip(dae.p_names, values, strict=True):
+        spec = dae.parameter_specs[name]
+        label = fmi_name(dae, name)
+        add(name=label, kind="parameter", causality="parameter",
+            variability="tunable" if spec.tunable else "fixed", unit=spec.unit,
+            description=spec.description, start=float(value), positive=spec.positive,
+            maximum=HEART_RATE_MAX if label == "HR" else math.inf)
+    for name, unit, start, description in SOLVER_SETTINGS:
+        add(name=name, kind="solver", causality="parameter", variability="fixed", unit=unit,
+            description=description, start=start, positive=True)
+    for name in dae.u_names:
+        add(name=name, kind="input", causality="input", variability="continuous",
+            unit=dae.units.get(name, ""), description="input", start=input_starts.get(name, 0.0))
+    for name in dae.y_names:
+        add(name=name, kind="output", causality="output", variability="continuous",
+            unit=dae.units.get(name, ""), description="output", initial="calculated")
+    first_state = len(table)
+    for name in dae.x_names:
+        add(name=name, kind="state", causality="local", variability="continuous",
+            unit=dae.units.get(name, ""), description="state", initial="calculated")
+    for k, name in enumerate(dae.x_names):
+        add(name=f"der({name})", kind="derivative", causality="local", variability="continuous",
+            unit="", description=f"time derivative of {name}", initial="calculated",
+            derivative_of=first_state + k + 1)
+    return table
+
+
+def offsets(table: list[FmiVariable]) -> dict[str, int]:
+    """First value reference of each block, plus the end."""
+    first: dict[str, int] = {}
+    for var in table:
+        first.setdefault(var.kind, var.vr)
+    end = len(table)
+    blocks = ("parameter", "solver", "input", "output", "state", "derivative")
+    result = {}
+    for k, kind in enumerate(blocks):
+        following = [first[b] for b in blocks[k:] if b in first]
+        result[kind] = following[0] if following else end
+    result["end"] = end
+    return result

@@ -1,0 +1,107 @@
+"""Running a scenario through its FMU with fmpy's low-level API (FMU2Slave).
+
+The master loop mirrors the reference solver's: communication steps of the output
+interval, shortened to land exactly on each beat end and on each scenario event (where
+the parameter is set through fmi2SetReal), and the same periodic-steady-state test.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from hemofmu.codegen.variables import fmi_name
+from hemofmu.model import Model
+from hemofmu.result import Result
+from hemofmu.simulate import HEART_RATE, PHASE_STATE, Experiment
+
+
+class FmuRunner:
+    """One co-simulation instance of an FMU, with variables addressed by name."""
+
+    def __init__(self, fmu: Path, instance: str = "hemofmu") -> None:
+        self.description = read_model_description(str(fmu))
+        self.folder = extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix="hemofmu-run-"))
+        self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
+        self.units = {v.name: v.unit or "" for v in self.description.modelVariables}
+        self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.folder,
+                               modelIdentifier=self.description.coSimulation.modelIdentifier,
+                               instanceName=instance)
+        self.slave.instantiate()
+        self.slave.setupExperiment(startTime=0.0)
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+        self.time = 0.0
+
+    def get(self, names: list[str]) -> np.ndarray:
+        """Current values of the named variables."""
+        return np.array(self.slave.getReal([self.vr[n] for n in names]))
+
+    def set(self, name: str, value: float) -> None:
+        """Set one variable (tunable parameter or input)."""
+        self.slave.setReal([self.vr[name]], [value])
+
+    def step(self, h: float) -> None:
+        """One fmi2DoStep of h seconds from the current time."""
+        self.slave.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        self.time += h
+
+    def close(self) -> None:
+        """Terminate, free the instance and remove the extracted files."""
+        self.slave.terminate()
+        self.slave.freeInstance()
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
+                 progress: Callable[[float], None] | None = None) -> Result:
+    """Simulate a scenario through its FMU; same Result layout as the reference solver."""
+    dae = model.dae
+    runner = FmuRunner(fmu)
+    recorded = [*dae.y_names, *dae.x_names]
+    rate_name = fmi_name(dae, dae.aliases.get(HEART_RATE, HEART_RATE))
+    pending = sorted(model.events + experiment.events, key=lambda e: e.time)
+    last_event = pending[-1].time if pending else 0.0
+    moving = [k for k, n in enumerate(dae.x_names) if n != PHASE_STATE]
+    times, rows = [0.0], [runner.get(recorded)]
+    beats, beat_states = [0.0], [rows[0][len(dae.y_names):][moving]]
+    periodic, change, applied = False, float("inf"), []
+    try:
+        while experiment.duration - runner.time > 1e-9:
+            phase = runner.get([PHASE_STATE])[0]
+            rate = runner.get([rate_name])[0] / 60.0
+            beat_end = runner.time + (np.floor(phase + 1e-9) + 1.0 - phase) / rate
+            next_event = pending[0].time if pending else np.inf
+            t_stop = min(beat_end, next_event, experiment.duration)
+            while t_stop - runner.time > 1e-12:
+                runner.step(min(experiment.output_interval, t_stop - runner.time))
+                times.append(runner.time)
+                rows.append(runner.get(recorded))
+            while pending and pending[0].time <= runner.time + 1e-9:
+                event = pending.pop(0)
+                runner.set(fmi_name(dae, dae.aliases.get(event.name, event.name)),
+                           event.entry.value)
+                applied.append((runner.time, event.name, event.entry.value))
+            if abs(runner.time - beat_end) < 1e-9:
+                if progress is not None:
+                    progress(runner.time)
+                beats.append(runner.time)
+                beat_states.append(rows[-1][len(dae.y_names):][moving])
+                change = float(np.max(np.abs(beat_states[-1] - beat_states[-2])))
+                settled = change < experiment.periodic_tolerance and runner.time >= last_event
+                if settled and len(beats) > experiment.min_beats:
+                    periodic = True
+                    if experiment.until_periodic:
+                        break
+    finally:
+        runner.close()
+    data = np.array(rows)
+    signals = {name: data[:, k] for k, name in enumerate(recorded)}
+    units = {name: dae.units.get(name, "") for name in recorded}
+    return Result(np.array(times), signals, units, beats, periodic, change, 0, applied)
