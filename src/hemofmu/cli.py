@@ -43,11 +43,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Simulate one scenario and write its outputs."""
     from hemofmu.runner import run_scenario, write_run
 
-    run = run_scenario(args.scenario, args.duration)
+    run = run_scenario(args.scenario, args.duration, solver=args.solver)
     out = Path(args.out) if args.out else Path("out") / args.scenario
     write_run(out, run)
     print(format_table(run.summary))
     print(f"wrote {out}/summary.json, timeseries.csv, waveforms.png, pv_loops.png")
+    return 0
+
+
+def cmd_build_fmu(args: argparse.Namespace) -> int:
+    """Generate, compile and zip the FMU of a scenario."""
+    from hemofmu.codegen.build import build_fmu, scenario_spec
+    from hemofmu.model import load_model
+
+    spec = scenario_spec(load_model(args.scenario), args.fmi_type)
+    path = build_fmu(spec, Path(args.out))
+    print(f"wrote {path} ({spec.identifier}, FMI 2.0 {'+'.join(spec.fmi_types)})")
     return 0
 
 
@@ -70,7 +81,14 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, help="simulate exactly S seconds (default: "
                      "until periodic steady state, at most the scenario's duration)")
     sim.add_argument("--out", help="output folder (default out/SCENARIO)")
+    sim.add_argument("--solver", default="reference", choices=("reference", "fmu"),
+                     help="reference: CasADi IDAS; fmu: the compiled FMU through fmpy")
     sim.set_defaults(func=cmd_simulate)
+    fmu = sub.add_parser("build-fmu", help="build the FMI 2.0 FMU of a scenario")
+    fmu.add_argument("scenario")
+    fmu.add_argument("--out", required=True, help="the .fmu file to write")
+    fmu.add_argument("--fmi-type", default="both", choices=("cs", "me", "both"))
+    fmu.set_defaults(func=cmd_build_fmu)
     demo = sub.add_parser("demo", help="simulate every scenario and write a report")
     demo.add_argument("--out", default="out")
     demo.set_defaults(func=cmd_demo)

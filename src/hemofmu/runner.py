@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
 
+from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.errors import InputError
+from hemofmu.fmu_simulate import simulate_fmu
 from hemofmu.indices import summarize
 from hemofmu.model import Model, load_model
 from hemofmu.outputs import json_writer, timeseries_columns, write_outputs
@@ -24,15 +28,32 @@ class Run:
     summary: dict
 
 
+SOLVERS = ("reference", "fmu")
+
+
 def run_scenario(name: str, duration: float | None = None, show_progress: bool = True,
-                 root: Path | None = None) -> Run:
-    """Simulate scenario `name` to periodic steady state (or `duration` s, if given)."""
+                 root: Path | None = None, solver: str = "reference") -> Run:
+    """Simulate scenario `name` to periodic steady state (or `duration` s, if given).
+
+    `solver` is "reference" (CasADi IDAS) or "fmu" (the scenario's FMU built now and run
+    in co-simulation through fmpy).
+    """
+    if solver not in SOLVERS:
+        raise InputError("--solver", solver, f"unknown solver; choose {', '.join(SOLVERS)}")
     model = load_model(name, root)
     total = duration if duration is not None else model.scenario.duration
     experiment = Experiment(duration=total, until_periodic=duration is None)
     with tqdm(total=round(total, 1), unit="s", desc=name, disable=not show_progress,
               leave=False) as bar:
-        result = simulate(model, experiment, progress=lambda t: bar.update(round(t, 1) - bar.n))
+        def progress(t: float) -> None:
+            bar.update(round(t, 1) - bar.n)
+
+        if solver == "fmu":
+            with tempfile.TemporaryDirectory(prefix="hemofmu-") as scratch:
+                fmu = build_fmu(scenario_spec(model), Path(scratch) / f"{name}.fmu")
+                result = simulate_fmu(model, fmu, experiment, progress)
+        else:
+            result = simulate(model, experiment, progress)
     return Run(model, result, summarize(result))
 
 

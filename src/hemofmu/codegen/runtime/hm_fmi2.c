@@ -18,6 +18,7 @@ enum { S_INSTANTIATED = 1, S_INIT = 2, S_STEP = 4, S_EVENT = 8, S_CONT = 16, S_T
 #define S_AFTER_INST (S_INIT | S_RUNNING | S_TERMINATED)
 #define S_ANY (S_INSTANTIATED | S_AFTER_INST)
 #define STATE_MAGIC 0x686d666dU
+#define HM_EVENT_EPS 1e-7
 
 static void logmsg(hm_instance *inst, fmi2Status status, const char *category,
                    const char *fmt, ...) {
@@ -516,6 +517,11 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real g[], size_t ni) {
     if (ni != HM_NM) return no_such(inst, "fmi2GetEventIndicators", 1);
     if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
     if (HM_NM) hm_guards(inst, g);
+    /* hysteresis: the indicator of mode m is g + (2 m - 1) eps, so at the located root the
+     * guard is already past zero (the mode toggles in fmi2NewDiscreteStates) and after the
+     * toggle the indicator sits at -2 eps, clear of zero, instead of being parked at 0 where
+     * an integrator's root finder would deactivate it */
+    for (int i = 0; i < HM_NM; i++) g[i] += (2.0 * inst->d.m[i] - 1.0) * HM_EVENT_EPS;
     return fmi2OK;
 }
 

@@ -1,0 +1,92 @@
+"""Per-beat hemodynamic indices on synthetic signals with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hemofmu.indices import (
+    beat_max,
+    beat_mean,
+    beat_min,
+    ejection_fraction,
+    flow_l_min,
+    stroke_volume,
+    summarize,
+)
+from hemofmu.result import Result
+
+PERIOD = 0.8
+
+
+def synthetic(beats: int = 6, points_per_beat: int = 400) -> Result:
+    """Sinusoidal waveforms with exactly known beat statistics."""
+    t = np.linspace(0.0, beats * PERIOD, beats * points_per_beat + 1)
+    wave = np.sin(2 * np.pi * t / PERIOD)
+    flow = np.where(wave > 0, 300.0 * wave, 0.0)
+    signals = {
+        "Q_ao": flow, "Q_pu": flow, "Q_mi": flow,
+        "V_lv": 90.0 + 30.0 * wave, "V_rv": 100.0 + 40.0 * wave,
+        "P_lv": 60.0 + 60.0 * wave, "P_as": 95.0 + 20.0 * wave,
+        "P_la": np.full_like(t, 7.0), "P_ra": np.full_like(t, 4.0),
+        "P_ap": 16.0 + 8.0 * wave, "V_total": np.full_like(t, 5100.0),
+    }
+    starts = [k * PERIOD for k in range(beats + 1)]
+    return Result(t, signals, {}, starts, True, 1e-4, 7)
+
+
+def test_beat_statistics() -> None:
+    t = np.linspace(0.0, 1.0, 1001)
+    v = 2.0 + np.sin(2 * np.pi * t)
+    assert beat_mean(t, v) == pytest.approx(2.0, abs=1e-6)
+    assert beat_max(t, v) == pytest.approx(3.0, abs=1e-5)
+    assert beat_min(t, v) == pytest.approx(1.0, abs=1e-5)
+    assert ejection_fraction(t, v) == pytest.approx(2.0 / 3.0, abs=1e-5)
+    assert stroke_volume(t, np.full_like(t, 70.0)) == pytest.approx(70.0)
+    assert flow_l_min(t, np.full_like(t, 100.0)) == pytest.approx(6.0)
+
+
+def test_beat_mean_on_an_uneven_grid() -> None:
+    t = np.array([0.0, 0.1, 0.5, 1.0])
+    assert beat_mean(t, 3.0 * t) == pytest.approx(1.5)
+
+
+def test_summary_of_synthetic_beats() -> None:
+    s = summarize(synthetic())
+    assert s["heart_rate_bpm"] == pytest.approx(75.0)
+    assert s["beats_simulated"] == 6
+    assert s["beats_averaged"] == 5
+    assert s["stroke_volume_ml"] == pytest.approx(300.0 * PERIOD / np.pi, rel=1e-4)
+    assert s["cardiac_output_l_min"] == pytest.approx(
+        s["stroke_volume_ml"] * 75.0 / 1000.0, rel=1e-6)
+    assert s["lv_ejection_fraction"] == pytest.approx(0.5, abs=1e-4)
+    assert s["lv_edv_ml"] == pytest.approx(120.0, abs=1e-3)
+    assert s["lv_esv_ml"] == pytest.approx(60.0, abs=1e-3)
+    assert s["aortic_systolic_mmhg"] == pytest.approx(115.0, abs=1e-3)
+    assert s["aortic_diastolic_mmhg"] == pytest.approx(75.0, abs=1e-3)
+    assert s["aortic_mean_mmhg"] == pytest.approx(95.0, abs=1e-6)
+    assert s["la_mean_mmhg"] == pytest.approx(7.0)
+    assert s["pa_mean_mmhg"] == pytest.approx(16.0, abs=1e-6)
+    assert s["blood_volume_drift_ml"] == 0.0
+    assert s["periodic_steady_state"] is True
+    assert s["valve_events_located"] == 7
+
+
+def test_summary_averages_only_the_last_beats() -> None:
+    result = synthetic()
+    first_beat = result.t < PERIOD
+    result.signals["P_as"] = np.where(first_beat, 500.0, result["P_as"])
+    assert summarize(result)["aortic_systolic_mmhg"] == pytest.approx(115.0, abs=1e-3)
+
+
+def test_summary_skips_indices_whose_signal_is_missing() -> None:
+    result = synthetic()
+    del result.signals["V_rv"]
+    summary = summarize(result)
+    assert "rv_ejection_fraction" not in summary
+    assert "lv_ejection_fraction" in summary
+
+
+def test_missing_signal_is_a_clear_key_error() -> None:
+    with pytest.raises(KeyError, match="no signal 'P_xx'"):
+        synthetic()["P_xx"]
