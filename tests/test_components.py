@@ -43,8 +43,9 @@ def param_values(params: dict[str, ca.SX], **values: float) -> list[tuple[ca.SX,
 
 
 def test_registry_names_every_component_class() -> None:
-    assert REGISTRY == {cls.__name__: cls for cls in
-                        (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker)}
+    classes = (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker)
+    expected = {cls.__name__: cls for cls in classes}
+    assert expected == REGISTRY
 
 
 def test_parameters_are_named_by_path() -> None:
@@ -118,8 +119,8 @@ def test_inertance_momentum_balance(p_in: float, p_out: float, flow: float) -> N
     assert [v.name for v in scope.states] == ["c.q"]
     q = scope.states[0].symbol
     resistance, inertance = 0.06, 0.22e-3
-    values = [(q, flow), *param_values(params, R=resistance, L=inertance)] + port_values(
-        scope, inlet_p=p_in, outlet_p=p_out, inlet_q=flow, outlet_q=-flow)
+    ports = port_values(scope, inlet_p=p_in, outlet_p=p_out, inlet_q=flow, outlet_q=-flow)
+    values = [(q, flow), *param_values(params, R=resistance, L=inertance), *ports]
     rate = evaluate(scope.derivatives[0], values)[0]
     assert inertance * rate == pytest.approx(p_in - p_out - resistance * flow, rel=1e-12)
     assert evaluate(ca.vertcat(*scope.residuals), values) == pytest.approx([0.0, 0.0], abs=1e-12)
@@ -138,8 +139,8 @@ def test_valve_law_in_each_mode(is_open: float, resistance_key: str, dp: float) 
     mode = scope.modes[0].symbol
     resistances = {"R_open": 2.5e-3, "R_closed": 1.0e5}
     q = dp / resistances[resistance_key]
-    values = [(mode, is_open), *param_values(params, **resistances)] + port_values(
-        scope, inlet_p=80.0 + dp, outlet_p=80.0, inlet_q=q, outlet_q=-q)
+    ports = port_values(scope, inlet_p=80.0 + dp, outlet_p=80.0, inlet_q=q, outlet_q=-q)
+    values = [(mode, is_open), *param_values(params, **resistances), *ports]
     residuals = evaluate(ca.vertcat(*scope.residuals), values)
     assert residuals == pytest.approx([0.0, 0.0], abs=1e-9 * max(1.0, abs(q)))
     assert evaluate(scope.guards[0], values) == pytest.approx(dp)
@@ -149,8 +150,8 @@ def test_valve_uses_the_other_resistance_in_the_other_mode() -> None:
     scope, params = build(Valve)
     mode = scope.modes[0].symbol
     q_open = 40.0 / 2.5e-3
-    values = [(mode, 0.0), *param_values(params, R_open=2.5e-3, R_closed=1.0e5)] + port_values(
-        scope, inlet_p=120.0, outlet_p=80.0, inlet_q=q_open, outlet_q=-q_open)
+    ports = port_values(scope, inlet_p=120.0, outlet_p=80.0, inlet_q=q_open, outlet_q=-q_open)
+    values = [(mode, 0.0), *param_values(params, R_open=2.5e-3, R_closed=1.0e5), *ports]
     assert abs(evaluate(scope.residuals[1], values)[0]) == pytest.approx(q_open, rel=1e-6)
 
 

@@ -25,7 +25,8 @@ from hemofmu.simulate import HEART_RATE, PHASE_STATE, Experiment
 class FmuRunner:
     """One co-simulation instance of an FMU, with variables addressed by name."""
 
-    def __init__(self, fmu: Path, instance: str = "hemofmu") -> None:
+    def __init__(self, fmu: Path, instance: str = "hemofmu",
+                 start_values: dict[str, float] | None = None) -> None:
         self.description = read_model_description(str(fmu))
         self.folder = extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix="hemofmu-run-"))
         self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
@@ -35,6 +36,8 @@ class FmuRunner:
                                instanceName=instance)
         self.slave.instantiate()
         self.slave.setupExperiment(startTime=0.0)
+        for name, value in (start_values or {}).items():
+            self.set(name, value)
         self.slave.enterInitializationMode()
         self.slave.exitInitializationMode()
         self.time = 0.0
@@ -47,10 +50,11 @@ class FmuRunner:
         """Set one variable (tunable parameter or input)."""
         self.slave.setReal([self.vr[name]], [value])
 
-    def step(self, h: float) -> None:
-        """One fmi2DoStep of h seconds from the current time."""
-        self.slave.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
-        self.time += h
+    def step_to(self, t_next: float) -> None:
+        """One fmi2DoStep from the current time to t_next (s)."""
+        self.slave.doStep(currentCommunicationPoint=self.time,
+                          communicationStepSize=t_next - self.time)
+        self.time = t_next
 
     def close(self) -> None:
         """Terminate, free the instance and remove the extracted files."""
@@ -60,10 +64,11 @@ class FmuRunner:
 
 
 def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
-                 progress: Callable[[float], None] | None = None) -> Result:
+                 progress: Callable[[float], None] | None = None,
+                 start_values: dict[str, float] | None = None) -> Result:
     """Simulate a scenario through its FMU; same Result layout as the reference solver."""
     dae = model.dae
-    runner = FmuRunner(fmu)
+    runner = FmuRunner(fmu, start_values=start_values)
     recorded = [*dae.y_names, *dae.x_names]
     rate_name = fmi_name(dae, dae.aliases.get(HEART_RATE, HEART_RATE))
     pending = sorted(model.events + experiment.events, key=lambda e: e.time)
@@ -79,8 +84,10 @@ def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
             beat_end = runner.time + (np.floor(phase + 1e-9) + 1.0 - phase) / rate
             next_event = pending[0].time if pending else np.inf
             t_stop = min(beat_end, next_event, experiment.duration)
-            while t_stop - runner.time > 1e-12:
-                runner.step(min(experiment.output_interval, t_stop - runner.time))
+            start = runner.time
+            count = max(1, round((t_stop - start) / experiment.output_interval))
+            for k in range(1, count + 1):
+                runner.step_to(t_stop if k == count else start + k * (t_stop - start) / count)
                 times.append(runner.time)
                 rows.append(runner.get(recorded))
             while pending and pending[0].time <= runner.time + 1e-9:

@@ -1,7 +1,7 @@
 """The FMI variable table: one list renders modelDescription.xml and the C header.
 
 Value references are contiguous blocks, in this order: parameters (Dae p order), the two
-solver settings, inputs u, outputs y, states x, state derivatives. The C runtime only
+solver settings, inputs u, outputs y, states x, state derivatives, solver statistics. The C runtime only
 knows the block offsets, so XML and C cannot drift apart.
 """
 
@@ -15,8 +15,14 @@ import numpy as np
 from hemofmu.dae import Dae
 
 SOLVER_SETTINGS = (
-    ("solver.step", "s", 1e-3, "internal step of the Radau IIA solver (steps end on its multiples)"),
-    ("solver.tolerance", "1", 1e-8, "Newton tolerance (relative and absolute)"),
+    ("solver.step", "s", 2e-3, "internal step of the Radau IIA solver (steps end on its multiples)"),
+    ("solver.tolerance", "1", 1e-6, "Newton tolerance (relative and absolute)"),
+)
+SOLVER_STATISTICS = (
+    ("solver.steps", "accepted Radau IIA steps since initialization"),
+    ("solver.newton_iterations", "Newton iterations since initialization"),
+    ("solver.factorizations", "stage-Jacobian LU factorisations since initialization"),
+    ("solver.mode_switches", "valve and flow-direction mode switches since initialization"),
 )
 HEART_RATE_MAX = 300.0
 
@@ -76,6 +82,9 @@ def variable_table(dae: Dae, values: np.ndarray, input_starts: dict[str, float])
         add(name=f"der({name})", kind="derivative", causality="local", variability="continuous",
             unit="", description=f"time derivative of {name}", initial="calculated",
             derivative_of=first_state + k + 1)
+    for name, description in SOLVER_STATISTICS:
+        add(name=name, kind="statistic", causality="local", variability="discrete", unit="",
+            description=description, initial="calculated")
     return table
 
 
@@ -85,7 +94,7 @@ def offsets(table: list[FmiVariable]) -> dict[str, int]:
     for var in table:
         first.setdefault(var.kind, var.vr)
     end = len(table)
-    blocks = ("parameter", "solver", "input", "output", "state", "derivative")
+    blocks = ("parameter", "solver", "input", "output", "state", "derivative", "statistic")
     result = {}
     for k, kind in enumerate(blocks):
         following = [first[b] for b in blocks[k:] if b in first]

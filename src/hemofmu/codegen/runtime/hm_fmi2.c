@@ -158,7 +158,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         else if (r < HM_VR_Y) value[i] = inst->d.u[r - HM_VR_U];
         else if (r < HM_VR_X) value[i] = inst->y[r - HM_VR_Y];
         else if (r < HM_VR_DX) value[i] = inst->d.x[r - HM_VR_X];
-        else if (r < HM_VR_END) value[i] = inst->xdot[r - HM_VR_DX];
+        else if (r < HM_VR_STATS) value[i] = inst->xdot[r - HM_VR_DX];
+        else if (r < HM_VR_END) value[i] = inst->d.counters[r - HM_VR_STATS];
         else {
             logmsg(inst, fmi2Error, "logStatusError", "fmi2GetReal: unknown value reference %u", r);
             return fmi2Error;
@@ -331,7 +332,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
 /* ---- directional derivatives: unknowns = outputs or derivatives, knowns = states/inputs ---- */
 static int sens_row(fmi2ValueReference r) {
     if (r >= HM_VR_Y && r < HM_VR_X) return (int)(r - HM_VR_Y);
-    if (r >= HM_VR_DX && r < HM_VR_END) return HM_NY + (int)(r - HM_VR_DX);
+    if (r >= HM_VR_DX && r < HM_VR_STATS) return HM_NY + (int)(r - HM_VR_DX);
     return -1;
 }
 

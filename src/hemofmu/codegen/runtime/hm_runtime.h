@@ -34,6 +34,10 @@ typedef struct {
     double lu_m[HM_ARR(HM_NM)];
     double lu[HM_NW * HM_NW];
     int piv[HM_NW];
+    int prev_valid;       /* the last step's collocation polynomial can predict the next */
+    double prev_h;
+    double prev_start[HM_ARR(HM_NX + HM_NZ)];
+    double prev_w[HM_NW];
     double counters[4];   /* steps, Newton iterations, factorisations, events */
 } hm_data;
 

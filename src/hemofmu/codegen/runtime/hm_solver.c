@@ -129,6 +129,7 @@ int hm_initialize(hm_instance *inst) {
     hm_start(inst->arg, inst->res, inst->iw, inst->w, 0);
     for (int i = 0; i < HM_NM; i++) d->m[i] = 0.0;
     d->lu_valid = 0;
+    d->prev_valid = 0;
     d->dirty = 0;
     return hm_consistent_modes(inst);
 }
@@ -137,6 +138,7 @@ int hm_refresh(hm_instance *inst) {
     if (!inst->d.dirty) return HM_OK;
     inst->d.dirty = 0;
     inst->d.lu_valid = 0;
+    inst->d.prev_valid = 0;
     return hm_consistent_modes(inst);
 }
 
@@ -185,17 +187,38 @@ static int newton_stages(hm_instance *inst, double h) {
     return HM_FAIL;
 }
 
-static void initial_stages(hm_instance *inst) {
+/* value at theta (in units of the last step) of the last step's collocation polynomial
+ * through (0, start), (c1, stage 1), (1, stage 2), for unknown i of a stage vector */
+static void lagrange(double th, double *l) {
+    double c1 = RADAU_C[0];
+    l[0] = (th - c1) * (th - 1.0) / c1;
+    l[1] = th * (th - 1.0) / (c1 * (c1 - 1.0));
+    l[2] = th * (th - c1) / (1.0 - c1);
+}
+
+/* Newton start: the last step's polynomial extrapolated to the new stage times, or the
+ * current point repeated when there is no usable last step (start, event, new values) */
+static void initial_stages(hm_instance *inst, double h) {
+    const int n = HM_NX + HM_NZ;
+    hm_data *d = &inst->d;
     for (int k = 0; k < HM_NSTAGE; k++) {
-        memcpy(inst->stage_w + k * (HM_NX + HM_NZ), inst->d.x, HM_NX * sizeof(double));
-        memcpy(inst->stage_w + k * (HM_NX + HM_NZ) + HM_NX, inst->d.z, HM_NZ * sizeof(double));
+        double *stage = inst->stage_w + k * n;
+        if (d->prev_valid && h <= 2.0 * d->prev_h) {
+            double l[3];
+            lagrange(1.0 + RADAU_C[k] * h / d->prev_h, l);
+            for (int i = 0; i < n; i++)
+                stage[i] = l[0] * d->prev_start[i] + l[1] * d->prev_w[i] + l[2] * d->prev_w[n + i];
+        } else {
+            memcpy(stage, d->x, HM_NX * sizeof(double));
+            memcpy(stage + HM_NX, d->z, HM_NZ * sizeof(double));
+        }
     }
 }
 
 /* stage solve from the current point with length h; on success the end point is in the
  * last stage of inst->stage_w */
 static int try_step(hm_instance *inst, double h) {
-    initial_stages(inst);
+    initial_stages(inst, h);
     return newton_stages(inst, h);
 }
 
@@ -211,17 +234,14 @@ static double end_guard(hm_instance *inst, double h) {
 /* theta in (0, 1] where the collocation polynomial's guard first goes negative */
 static double interpolated_root(hm_instance *inst, double h) {
     const double *w = inst->stage_w;
-    double xi[HM_ARR(HM_NX + HM_NZ)], lo = 0.0, hi = 1.0;
-    double c1 = RADAU_C[0];
+    double xi[HM_ARR(HM_NX + HM_NZ)], lo = 0.0, hi = 1.0, l[3];
     for (int it = 0; it < 40; it++) {
         double th = 0.5 * (lo + hi);
-        double l0 = (th - c1) * (th - 1.0) / (c1 * 1.0);
-        double l1 = th * (th - 1.0) / (c1 * (c1 - 1.0));
-        double l2 = th * (th - c1) / (1.0 - c1);
+        lagrange(th, l);
         for (int i = 0; i < HM_NX; i++)
-            xi[i] = l0 * inst->d.x[i] + l1 * w[i] + l2 * w[HM_NX + HM_NZ + i];
+            xi[i] = l[0] * inst->d.x[i] + l[1] * w[i] + l[2] * w[HM_NX + HM_NZ + i];
         for (int i = 0; i < HM_NZ; i++)
-            xi[HM_NX + i] = l0 * inst->d.z[i] + l1 * w[HM_NX + i] + l2 * w[2 * HM_NX + HM_NZ + i];
+            xi[HM_NX + i] = l[0] * inst->d.z[i] + l[1] * w[HM_NX + i] + l[2] * w[2 * HM_NX + HM_NZ + i];
         if (min_signed_guard(inst, inst->d.t + th * h, xi, xi + HM_NX, NULL) < 0.0) hi = th;
         else lo = th;
     }
@@ -255,6 +275,12 @@ static int locate_event(hm_instance *inst, double h, double *h_event) {
 
 static void accept(hm_instance *inst, double h) {
     const double *w = end_x(inst);
+    hm_data *d = &inst->d;
+    memcpy(d->prev_start, d->x, HM_NX * sizeof(double));
+    memcpy(d->prev_start + HM_NX, d->z, HM_NZ * sizeof(double));
+    memcpy(d->prev_w, inst->stage_w, sizeof d->prev_w);
+    d->prev_h = h;
+    d->prev_valid = 1;
     memcpy(inst->d.x, w, HM_NX * sizeof(double));
     memcpy(inst->d.z, w + HM_NX, HM_NZ * sizeof(double));
     inst->d.t += h;
@@ -268,6 +294,7 @@ static int step_once(hm_instance *inst, double h) {
             double h_event;
             if (locate_event(inst, h, &h_event) != HM_OK) continue;
             accept(inst, h_event);
+            inst->d.prev_valid = 0;
             return hm_consistent_modes(inst);
         }
         accept(inst, h);
@@ -282,8 +309,9 @@ int hm_advance(hm_instance *inst, double t_end) {
     hm_data *d = &inst->d;
     if (hm_refresh(inst) != HM_OK) return HM_FAIL;
     while (t_end - d->t > 1e-12 * (1.0 + fabs(t_end))) {
-        double grid = (floor(d->t / d->step + 1e-7) + 1.0) * d->step;
-        double target = grid < t_end ? grid : t_end;
+        /* next grid point clearly ahead (a point within 1e-6 steps counts as reached) */
+        double grid = (floor(d->t / d->step + 1e-6) + 1.0) * d->step;
+        double target = grid < t_end - 1e-6 * d->step ? grid : t_end;
         if (step_once(inst, target - d->t) != HM_OK) return HM_FAIL;
         d->last_good_t = d->t;
     }
