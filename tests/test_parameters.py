@@ -168,8 +168,6 @@ def test_missing_parameter_names_the_key(models_copy: Path, edit: Callable) -> N
     assert "missing" in error.message
 
 
-@pytest.mark.xfail(strict=True, reason="src bug: resolve_values reports a missing parameter "
-                   "with source 'parameter set' instead of the parameter file")
 def test_missing_parameter_names_the_file(models_copy: Path, edit: Callable) -> None:
     path = parameter_file(models_copy)
     edit(path, LA_C + "\n", "")

@@ -151,4 +151,4 @@ def test_each_valve_opens_and_closes_once_per_beat(run: Run) -> None:
 
 def test_events_located_cover_every_switch(run: Run) -> None:
     switches = sum(np.count_nonzero(np.diff(run.result[mode])) for mode in VALVES.values())
-    assert run.result.events_located >= switches
+    assert run.result.events_located == switches

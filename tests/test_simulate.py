@@ -43,9 +43,6 @@ def test_result_does_not_depend_on_the_output_grid(normal: Model) -> None:
     assert coarse == pytest.approx(fine, rel=1e-6, abs=1e-5)
 
 
-@pytest.mark.xfail(strict=True, raises=SimulationError,
-                   reason="src bug: with output_interval >= ~0.01 s IDAS fails its first step "
-                   "from t = 0 (error test at h ~ 2e-10; calc_ic=False and no step0)")
 def test_result_does_not_depend_on_a_coarse_output_grid(normal: Model) -> None:
     fine = final_state(normal, 1e-3)
     coarse = final_state(normal, 0.02)

@@ -112,3 +112,21 @@ def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
     signals = {name: data[:, k] for k, name in enumerate(recorded)}
     units = {name: dae.units.get(name, "") for name in recorded}
     return Result(np.array(times), signals, units, beats, periodic, change, 0, applied)
+
+
+def beats_from_phase(t: np.ndarray, phase: np.ndarray) -> list[float]:
+    """Beat start times (s): samples where the cardiac phase passes a whole number."""
+    whole = np.floor(phase + 1e-9)
+    return [float(t[0])] + [float(t[k]) for k in range(1, len(t)) if whole[k] > whole[k - 1]]
+
+
+def result_from_fmpy(samples: np.ndarray, dae_units: dict[str, str]) -> Result:
+    """A Result from fmpy.simulate_fmu's structured array (needs `pacemaker.phase` recorded)."""
+    names = [n for n in samples.dtype.names if n != "time"]
+    t = np.asarray(samples["time"], dtype=float)
+    keep = np.concatenate([[True], np.diff(t) > 0])  # drop the duplicate samples at events
+    signals = {n: np.asarray(samples[n], dtype=float)[keep] for n in names}
+    t = t[keep]
+    beats = beats_from_phase(t, signals[PHASE_STATE])
+    return Result(t, signals, {n: dae_units.get(n, "") for n in names}, beats, False,
+                  float("nan"))

@@ -68,7 +68,8 @@ def load_model(scenario_name: str, root: Path | None = None) -> Model:
     dae = dae_of_netlist(scenario.netlist)
     entries = load_parameter_file(scenario.parameter_file)
     entries.update(scenario.overrides)
-    values = resolve_values(entries, dae.parameter_specs, dae.aliases)
+    values = resolve_values(entries, dae.parameter_specs, dae.aliases,
+                            str(scenario.parameter_file))
     for event in scenario.events:
         name = dae.aliases.get(event.name, event.name)
         if name not in dae.parameter_specs:

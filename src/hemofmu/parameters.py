@@ -84,8 +84,11 @@ def check_entry(name: str, entry: Entry, spec: ParameterSpec) -> None:
 
 
 def resolve_values(entries: dict[str, Entry], specs: dict[str, ParameterSpec],
-                   aliases: dict[str, str]) -> dict[str, float]:
-    """Check a full parameter set against the model: no unknown, none missing, units right."""
+                   aliases: dict[str, str], origin: str) -> dict[str, float]:
+    """Check a full parameter set against the model: no unknown, none missing, units right.
+
+    `origin` (the base parameter file) is named when a parameter is missing.
+    """
     values: dict[str, float] = {}
     for key, entry in entries.items():
         name = aliases.get(key, key)
@@ -95,5 +98,5 @@ def resolve_values(entries: dict[str, Entry], specs: dict[str, ParameterSpec],
         values[name] = entry.value
     missing = [name for name in specs if name not in values]
     if missing:
-        raise InputError("parameter set", missing[0], f"missing value ({len(missing)} missing)")
+        raise InputError(origin, missing[0], f"missing value ({len(missing)} missing)")
     return values

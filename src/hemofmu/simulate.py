@@ -70,7 +70,7 @@ class ReferenceSolver:
             self._integrators[points] = ca.integrator(
                 f"idas{points}", "idas", self._scaled, 0.0, grid,
                 {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 100000,
-                 "calc_ic": False})
+                 "calc_ic": False, "step0": 1e-6})
         return self._integrators[points]
 
     def consistent_z(self, t: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
@@ -190,9 +190,9 @@ def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol
             s = State(times[crossed - 1], xs[:, crossed - 1], zs[:, crossed - 1], s.u, s.p, s.m)
         s = _locate(solver, s, times[crossed] - s.t, tol)
         m, z = solver.consistent_modes(s.t, s.x, s.z, s.u, s.p, s.m)
+        located += int(np.any(m != s.m))
         s = State(s.t, s.x, z, s.u, s.p, m)
         trace.add(s.t, s.x, s.z, s.p, s.m)
-        located += 1
     return s, located
 
 

@@ -1,0 +1,228 @@
+"""The FMU: fmpy validation, CS and ME against the reference, FMI features, bad input."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.fmu_simulate import FmuRunner, result_from_fmpy, simulate_fmu as run_fmu
+from hemofmu.indices import summarize
+from hemofmu.model import load_model
+from hemofmu.simulate import PHASE_STATE, Experiment, simulate
+
+SCENARIOS = ("normal", "lhf", "rhf")
+DURATION = 8.0
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("fmus")
+    return {name: build_fmu(scenario_spec(load_model(name)), folder / f"{name}.fmu")
+            for name in SCENARIOS}
+
+
+@pytest.fixture(scope="module")
+def references() -> dict[str, dict]:
+    return {name: summarize(simulate(load_model(name),
+                                     Experiment(duration=DURATION, until_periodic=False)))
+            for name in SCENARIOS}
+
+
+def compared(summary: dict, reference: dict) -> dict[str, float]:
+    """Relative difference of every numeric index present in both."""
+    skip = {"periodic_change", "blood_volume_drift_ml", "valve_events_located"}
+    return {key: abs(summary[key] - value) / abs(value) for key, value in reference.items()
+            if isinstance(value, float) and key in summary and key not in skip}
+
+
+def test_validate_fmu_finds_no_problems(fmus: dict[str, Path]) -> None:
+    for path in fmus.values():
+        assert validate_fmu(str(path)) == []
+
+
+def test_cs_only_and_me_only_builds_validate(tmp_path: Path) -> None:
+    model = load_model("normal")
+    for kind in ("cs", "me"):
+        path = build_fmu(scenario_spec(model, kind), tmp_path / f"{kind}.fmu")
+        assert validate_fmu(str(path)) == []
+        description = read_model_description(str(path))
+        assert (description.coSimulation is not None) == (kind == "cs")
+        assert (description.modelExchange is not None) == (kind == "me")
+
+
+def test_only_fmi2_symbols_are_exported(fmus: dict[str, Path], tmp_path: Path) -> None:
+    subprocess.run(["unzip", "-q", str(fmus["normal"]), "-d", str(tmp_path)], check=True)
+    so = tmp_path / "binaries" / "linux64" / "hemofmu_normal.so"
+    out = subprocess.run(["nm", "-gD", "--defined-only", str(so)], capture_output=True,
+                         text=True, check=True).stdout
+    symbols = [line.split()[-1] for line in out.splitlines() if line.strip()]
+    assert len(symbols) == 44
+    assert all(s.startswith("fmi2") for s in symbols)
+    assert (tmp_path / "sources" / "hm_kernel.c").is_file()
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_cosimulation_matches_reference_within_one_percent(
+        name: str, fmus: dict[str, Path], references: dict[str, dict]) -> None:
+    result = run_fmu(load_model(name), fmus[name],
+                     Experiment(duration=DURATION, until_periodic=False))
+    differences = compared(summarize(result), references[name])
+    assert max(differences.values()) < 0.01, differences
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_model_exchange_with_fmpy_cvode_matches_reference(
+        name: str, fmus: dict[str, Path], references: dict[str, dict]) -> None:
+    dae = load_model(name).dae
+    outputs = ["P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_ap", "Q_ao", "Q_pu",
+               "V_total", PHASE_STATE]
+    samples = simulate_fmu(str(fmus[name]), fmi_type="ModelExchange", stop_time=DURATION,
+                           output_interval=2e-3, output=outputs, relative_tolerance=1e-8)
+    differences = compared(summarize(result_from_fmpy(samples, dae.units)), references[name])
+    assert max(differences.values()) < 0.01, differences
+
+
+def test_fmpy_simulate_fmu_cosimulation_runs(fmus: dict[str, Path]) -> None:
+    samples = simulate_fmu(str(fmus["normal"]), fmi_type="CoSimulation", stop_time=2.0,
+                           output_interval=0.01, output=["P_as", "V_total"])
+    assert samples["time"][-1] == pytest.approx(2.0)
+    assert 60.0 < samples["P_as"].min() < samples["P_as"].max() < 140.0
+    assert np.ptp(samples["V_total"]) < 1e-6 * 5100.0
+
+
+def run_states(runner: FmuRunner, times: list[float], names: list[str]) -> np.ndarray:
+    rows = []
+    for t in times:
+        runner.step_to(t)
+        rows.append(runner.get(names))
+    return np.array(rows)
+
+
+def test_two_interleaved_instances_equal_each_alone(fmus: dict[str, Path]) -> None:
+    names = ["P_as", "P_lv", "V_lv", "Q_ao"]
+    times = list(np.arange(1, 301) * 0.01)
+    alone = run_states(FmuRunner(fmus["normal"], "alone"), times, names)
+    first, second = FmuRunner(fmus["normal"], "a"), FmuRunner(fmus["normal"], "b")
+    second.set("HR", 90.0)
+    rows_a, rows_b = [], []
+    for t in times:
+        first.step_to(t)
+        second.step_to(t)
+        rows_a.append(first.get(names))
+        rows_b.append(second.get(names))
+    assert np.array_equal(np.array(rows_a), alone)
+    assert not np.allclose(np.array(rows_b), alone)
+
+
+def test_saved_and_serialized_state_reproduce_continuation_bit_for_bit(
+        fmus: dict[str, Path]) -> None:
+    runner = FmuRunner(fmus["normal"])
+    names = ["P_as", "P_lv", "V_lv", "LH.ventricle.V", "solver.steps"]
+    runner.step_to(1.234)
+    state = runner.slave.getFMUstate()
+    serialized = runner.slave.serializeFMUstate(state)
+    times = [1.5, 2.0, 2.7]
+    first = run_states(runner, times, names)
+    runner.slave.setFMUstate(state)
+    runner.time = 1.234
+    again = run_states(runner, times, names)
+    restored = runner.slave.deSerializeFMUstate(serialized)
+    runner.slave.setFMUstate(restored)
+    runner.time = 1.234
+    from_bytes = run_states(runner, times, names)
+    assert np.array_equal(first, again)
+    assert np.array_equal(first, from_bytes)
+
+
+def test_communication_step_does_not_change_the_result(fmus: dict[str, Path]) -> None:
+    names = ["LH.ventricle.V", "SAC.arteries.V", "PVC.veins.V", "P_as"]
+    finals = []
+    for dt in (1e-3, 1e-2, 1e-1):
+        runner = FmuRunner(fmus["normal"])
+        count = round(3.0 / dt)
+        finals.append(run_states(runner, [k * dt for k in range(1, count + 1)], names)[-1])
+    finals = np.array(finals)
+    assert np.max(np.abs(finals - finals[0]) / (1.0 + np.abs(finals[0]))) < 1e-5
+
+
+def test_heart_failure_switched_on_mid_run_lowers_pressure(fmus: dict[str, Path]) -> None:
+    runner = FmuRunner(fmus["normal"])
+    before = run_states(runner, list(np.arange(1, 401) * 0.01), ["P_as"]).max()
+    runner.set("Emax_lv", 0.8)
+    after = run_states(runner, list(4.0 + np.arange(1, 1201) * 0.01), ["P_as"])[-200:].max()
+    assert after < before - 20.0
+
+
+@pytest.mark.parametrize(("name", "value"), [
+    ("HR", float("nan")), ("HR", 0.0), ("HR", 301.0), ("SAC.arterial_line.R", -1.0),
+    ("SAC.arteries.C", 0.0), ("Emax_lv", float("inf")),
+])
+def test_bad_values_are_rejected_and_the_instance_keeps_working(
+        fmus: dict[str, Path], name: str, value: float) -> None:
+    runner = FmuRunner(fmus["normal"])
+    runner.step_to(0.5)
+    old = runner.get([name])[0]
+    with pytest.raises(FMICallException):
+        runner.set(name, value)
+    assert runner.get([name])[0] == old
+    runner.step_to(1.0)
+    runner.set(name, old * 1.01)
+    runner.step_to(1.5)
+    assert np.isfinite(runner.get(["P_as"])[0])
+
+
+def test_wrong_guid_and_call_order_are_errors(fmus: dict[str, Path], tmp_path: Path) -> None:
+    description = read_model_description(str(fmus["normal"]))
+    folder = tmp_path / "unzipped"
+    subprocess.run(["unzip", "-q", str(fmus["normal"]), "-d", str(folder)], check=True)
+    wrong = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=str(folder),
+                      modelIdentifier=description.coSimulation.modelIdentifier, instanceName="x")
+    with pytest.raises(Exception, match="instantiate"):
+        wrong.instantiate()
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=str(folder),
+                      modelIdentifier=description.coSimulation.modelIdentifier, instanceName="y")
+    slave.instantiate()
+    with pytest.raises(FMICallException):
+        slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    with pytest.raises(FMICallException):
+        slave.doStep(currentCommunicationPoint=0.5, communicationStepSize=0.01)
+    slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    slave.terminate()
+    slave.freeInstance()
+
+
+def test_directional_derivative_is_exact(fmus: dict[str, Path]) -> None:
+    runner = FmuRunner(fmus["normal"])
+    runner.step_to(0.9)
+    vr = runner.vr
+    # P_as = (V_sa - V0) / C, so d P_as / d V_sa = 1 / C exactly
+    derivative = runner.slave.getDirectionalDerivative([vr["P_as"]], [vr["SAC.arteries.V"]], [1.0])
+    assert derivative[0] == pytest.approx(1.0 / 0.28, rel=1e-12)
+    # the volume balance: sum of all volume derivatives does not change with any state
+    volumes = [n for n in runner.vr if n.startswith("der(") and n.endswith(".V)")]
+    for known in ("SAC.arteries.V", "LH.ventricle.V", "PVC.veins.V"):
+        column = runner.slave.getDirectionalDerivative([vr[n] for n in volumes], [vr[known]],
+                                                       [1.0])
+        assert abs(sum(column)) < 1e-9 * max(1.0, max(abs(c) for c in column))
+
+
+def test_reset_returns_to_the_start(fmus: dict[str, Path]) -> None:
+    runner = FmuRunner(fmus["normal"])
+    first = run_states(runner, [0.3], ["P_as"])
+    runner.slave.reset()
+    runner.slave.setupExperiment(startTime=0.0)
+    runner.slave.enterInitializationMode()
+    runner.slave.exitInitializationMode()
+    runner.time = 0.0
+    assert np.array_equal(run_states(runner, [0.3], ["P_as"]), first)
