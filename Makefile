@@ -23,7 +23,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_reference.py --out benchmarks/results
+	$(BIN)/python benchmarks/bench_speed.py --out benchmarks/results
 
 clean:
 	rm -rf $(VENV) out build

@@ -13,7 +13,8 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from hemofmu.codegen.build import build_fmu, scenario_spec
-from hemofmu.fmu_simulate import FmuRunner, result_from_fmpy, simulate_fmu as run_fmu
+from hemofmu.fmu_simulate import FmuRunner, result_from_fmpy
+from hemofmu.fmu_simulate import simulate_fmu as run_fmu
 from hemofmu.indices import summarize
 from hemofmu.model import load_model
 from hemofmu.simulate import PHASE_STATE, Experiment, simulate

@@ -10,7 +10,7 @@ from hemofmu.model import Model, load_model
 from hemofmu.parameters import Entry
 from hemofmu.runner import Run
 from hemofmu.scenarios import Event
-from hemofmu.simulate import Experiment, SimulationError, simulate
+from hemofmu.simulate import Experiment, simulate
 
 VALVE_MODES = ("LH.mitral_valve.open", "LH.aortic_valve.open", "RH.tricuspid_valve.open",
                "RH.pulmonary_valve.open")

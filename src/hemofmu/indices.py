@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 
 import numpy as np
@@ -67,7 +68,7 @@ def per_beat(result: Result, signal: str, stat: BeatStat, beats: int) -> list[fl
     """The statistic of `signal` in each of the last `beats` complete beats."""
     starts = result.beat_starts[-beats - 1:]
     values = []
-    for a, b in zip(starts[:-1], starts[1:], strict=True):
+    for a, b in itertools.pairwise(starts):
         mask = result.window(a, b)
         values.append(stat(result.t[mask], result[signal][mask]))
     return values

@@ -7,9 +7,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from hemofmu.result import Result  # noqa: E402
+from hemofmu.result import Result
 
 
 def _last(result: Result, beats: int) -> tuple:

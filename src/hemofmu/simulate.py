@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+
 import casadi as ca
 import numpy as np
 
@@ -175,7 +176,7 @@ def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol
     located = 0
     while t_end - s.t > 1e-12:
         span = t_end - s.t
-        n = max(1, int(round(span / dt)))
+        n = max(1, round(span / dt))
         xs, zs = solver.advance(s.t, span, s.x, s.z, s.u, s.p, s.m, n)
         times = s.t + span * np.arange(1, n + 1) / n
         crossed = None

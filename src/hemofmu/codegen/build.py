@@ -23,7 +23,8 @@ from hemofmu.model import Model
 
 RUNTIME = Path(__file__).parent / "runtime"
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-CFLAGS = ("-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-fPIC", "-shared", "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=",
+CFLAGS = ("-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-fPIC", "-shared",
+          "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=",
           "-std=c99", "-D_DEFAULT_SOURCE")
 
 
@@ -85,7 +86,7 @@ def build_fmu(spec: FmuSpec, out: Path) -> Path:
         raise InputError("build-fmu", spec.identifier, "model identifier must be a C identifier")
     with tempfile.TemporaryDirectory(prefix="hemofmu-fmu-") as scratch:
         root = Path(scratch)
-        guid, xml = write_sources(spec, root / "sources")
+        _guid, xml = write_sources(spec, root / "sources")
         (root / "modelDescription.xml").write_text(xml)
         compile_shared(root / "sources", root / "binaries" / "linux64" / f"{spec.identifier}.so")
         out.parent.mkdir(parents=True, exist_ok=True)

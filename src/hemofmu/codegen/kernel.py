@@ -26,7 +26,10 @@ RADAU_A = ((5.0 / 12.0, -1.0 / 12.0), (3.0 / 4.0, 1.0 / 4.0))
 
 
 def stage_functions(dae: Dae) -> tuple[ca.Function, ca.Function]:
-    """hm_stage, hm_stage_jac: residual and Jacobian of the Radau IIA stage equations in w = [X1 Z1 X2 Z2]."""
+    """hm_stage, hm_stage_jac: residual and Jacobian of the Radau IIA stage equations.
+
+    The unknowns are w = [X1 Z1 X2 Z2], the states and algebraics at the two stages.
+    """
     nx, nz = dae.x.numel(), dae.z.numel()
     w = ca.SX.sym("w", len(RADAU_C) * (nx + nz))
     t0, h = ca.SX.sym("t0"), ca.SX.sym("h")

@@ -43,7 +43,8 @@ def model_description(table: list[FmiVariable], identifier: str, guid: str, desc
     lines += ["  </UnitDefinitions>", "  <LogCategories>",
               '    <Category name="logStatusError"/>', '    <Category name="logAll"/>',
               "  </LogCategories>",
-              f'  <DefaultExperiment startTime="0" stopTime="10" stepSize="{SOLVER_SETTINGS[0][2]}"/>',
+              f'  <DefaultExperiment startTime="0" stopTime="10" '
+              f'stepSize="{SOLVER_SETTINGS[0][2]}"/>',
               "  <ModelVariables>"]
     for var in table:
         initial = f' initial="{var.initial}"' if var.initial else ""

@@ -1,8 +1,8 @@
 """The FMI variable table: one list renders modelDescription.xml and the C header.
 
 Value references are contiguous blocks, in this order: parameters (Dae p order), the two
-solver settings, inputs u, outputs y, states x, state derivatives, solver statistics. The C runtime only
-knows the block offsets, so XML and C cannot drift apart.
+solver settings, inputs u, outputs y, states x, state derivatives, solver statistics. The C
+runtime only knows the block offsets, so XML and C cannot drift apart.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 from hemofmu.dae import Dae
 
 SOLVER_SETTINGS = (
-    ("solver.step", "s", 2e-3, "internal step of the Radau IIA solver (steps end on its multiples)"),
+    ("solver.step", "s", 2e-3, "internal Radau IIA step (steps end on its multiples)"),
     ("solver.tolerance", "1", 1e-6, "Newton tolerance (relative and absolute)"),
 )
 SOLVER_STATISTICS = (
@@ -51,7 +51,8 @@ def fmi_name(dae: Dae, name: str) -> str:
     return short.get(name, name)
 
 
-def variable_table(dae: Dae, values: np.ndarray, input_starts: dict[str, float]) -> list[FmiVariable]:
+def variable_table(dae: Dae, values: np.ndarray,
+                   input_starts: dict[str, float]) -> list[FmiVariable]:
     """Every FMI variable of the model, in value-reference order."""
     table: list[FmiVariable] = []
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import casadi as ca
 
 from hemofmu.components.base import Component, ParameterSpec, Scope
@@ -82,7 +84,7 @@ class Ventricle(Component):
         ParameterSpec("kR", "s/ml", "ejection-rate correction", positive=False),
         ParameterSpec("C", "mmHg", "external pressure offset", positive=False),
     )
-    options = {"start_volume": 120.0}
+    options: ClassVar[dict[str, float]] = {"start_volume": 120.0}
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         inlet = c.port("inlet")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import casadi as ca
 
 from hemofmu.components.base import Component, OnePort, ParameterSpec, Scope
@@ -29,7 +31,7 @@ class Compliance(Component):
         ParameterSpec("C", "ml/mmHg", "compliance"),
         ParameterSpec("V0", "ml", "unstressed volume", positive=False),
     )
-    options = {"start_pressure": 10.0}
+    options: ClassVar[dict[str, float]] = {"start_pressure": 10.0}
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         port = c.port("port")
@@ -88,7 +90,7 @@ class Inertance(OnePort):
         ParameterSpec("R", "mmHg*s/ml", "resistance"),
         ParameterSpec("L", "mmHg*s^2/ml", "inertance"),
     )
-    options = {"start_flow": 80.0}
+    options: ClassVar[dict[str, float]] = {"start_flow": 80.0}
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         inlet, outlet = self.two_ports(c)

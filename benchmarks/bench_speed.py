@@ -1,0 +1,155 @@
+"""Speed benchmark, side by side in one run: FMU kernel, fmpy, CasADi IDAS, svZeroDSolver.
+
+Figures are simulated seconds per wall second (x real time) of the `normal` scenario, each
+the median of several repeats (min and max reported, so the noise of a shared machine is
+visible), plus the ratios between them, the FMU build time and the memory of one instance.
+
+    python benchmarks/bench_speed.py [--out benchmarks/results] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import platform
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import svzerod
+from fmpy import simulate_fmu
+
+from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.model import load_model
+from hemofmu.simulate import Experiment, simulate
+
+SVZEROD_CASES = Path(__file__).resolve().parents[2] / "shared" / "data" / "svzerod"
+SIMULATED = 60.0  # s of the normal scenario per timing
+
+
+Job = Callable[[], tuple[float, float]]
+
+
+def stopwatch(work: Callable[[], float]) -> tuple[float, float]:
+    """(simulated seconds returned by `work`, wall seconds it took)."""
+    start = time.perf_counter()
+    simulated = work()
+    return simulated, time.perf_counter() - start
+
+
+def timed(job: Job, repeats: int) -> dict[str, float]:
+    """Run `job` `repeats` times: x real time as median, min, max and relative spread."""
+    speeds = []
+    for _ in range(repeats):
+        simulated, wall = job()
+        speeds.append(simulated / wall)
+    median = statistics.median(speeds)
+    return {"x_real_time": median, "min": min(speeds), "max": max(speeds),
+            "spread": (max(speeds) - min(speeds)) / median, "repeats": repeats}
+
+
+def kernel_job(fmu: Path) -> Job:
+    """One fmi2DoStep over SIMULATED seconds (the compiled kernel alone, after init)."""
+    def job() -> tuple[float, float]:
+        runner = FmuRunner(fmu)
+        figures = stopwatch(lambda: runner.step_to(SIMULATED) or SIMULATED)
+        runner.close()
+        return figures
+    return job
+
+
+def fmpy_job(fmu: Path) -> Job:
+    """fmpy.simulate_fmu in co-simulation with a 10 ms output interval (all of it)."""
+    def work() -> float:
+        simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=SIMULATED,
+                     output_interval=0.01, output=["P_as", "P_lv", "Q_ao"])
+        return SIMULATED
+    return lambda: stopwatch(work)
+
+
+def reference_job() -> Job:
+    """The CasADi IDAS reference solver with located valve events."""
+    model = load_model("normal")
+
+    def work() -> float:
+        simulate(model, Experiment(duration=SIMULATED, until_periodic=False))
+        return SIMULATED
+    return lambda: stopwatch(work)
+
+
+def svzerod_job(case: str, points_per_cycle: int) -> Job:
+    """svZeroDSolver on one of its own closed-loop heart cases (set-up and run)."""
+    config = json.loads((SVZEROD_CASES / f"{case}.json").read_text())
+    config = copy.deepcopy(config)
+    config["simulation_parameters"]["number_of_time_pts_per_cardiac_cycle"] = points_per_cycle
+
+    cycles = config["simulation_parameters"]["number_of_cardiac_cycles"]
+    period = config["closed_loop_blocks"][0]["cardiac_cycle_period"]
+
+    def work() -> float:
+        svzerod.Solver(config).run()
+        return cycles * period  # it integrates every cycle; its result holds only the last
+    return lambda: stopwatch(work)
+
+
+def rss_kib() -> int:
+    """Resident set size of this process (KiB)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    return 0
+
+
+def instance_memory(fmu: Path, count: int = 50) -> dict[str, float]:
+    """Memory of one FMU instance: RSS growth per instance and the serialized state size."""
+    first = FmuRunner(fmu)
+    state_bytes = len(first.slave.serializeFMUstate(first.slave.getFMUstate()))
+    before = rss_kib()
+    runners = [FmuRunner(fmu, f"i{k}") for k in range(count)]
+    per_instance = (rss_kib() - before) / count
+    for runner in [first, *runners]:
+        runner.close()
+    return {"rss_growth_kib_per_instance": per_instance, "fmu_state_bytes": state_bytes,
+            "note": "RSS growth includes fmpy's Python-side objects per instance"}
+
+
+def main() -> None:
+    """Measure everything in one run and write bench_speed.json."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default="benchmarks/results")
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as scratch:
+        start = time.perf_counter()
+        fmu = build_fmu(scenario_spec(load_model("normal")), Path(scratch) / "normal.fmu")
+        build_seconds = time.perf_counter() - start
+        figures = {
+            "kernel_one_dostep_60s": timed(kernel_job(fmu), args.repeats),
+            "fmpy_simulate_fmu_cs_10ms": timed(fmpy_job(fmu), args.repeats),
+            "casadi_idas_reference": timed(reference_job(), max(1, args.repeats // 2)),
+            "svzerod_closed_loop_coronary_1000pts": timed(
+                svzerod_job("closedLoopHeart_withCoronaries", 1000), args.repeats),
+            "svzerod_closed_loop_single_vessel_1000pts": timed(
+                svzerod_job("closedLoopHeart_singleVessel", 1000), args.repeats),
+        }
+        memory = instance_memory(fmu)
+    kernel = figures["kernel_one_dostep_60s"]["x_real_time"]
+    ratios = {f"kernel_over_{key}": kernel / value["x_real_time"]
+              for key, value in figures.items() if key != "kernel_one_dostep_60s"}
+    report = {"machine": {"python": platform.python_version(), "cpu_count": 2,
+                          "processor": platform.processor() or platform.machine()},
+              "scenario": "normal", "simulated_seconds_per_timing": SIMULATED,
+              "fmu_build_seconds": build_seconds, "speed": figures, "ratios": ratios,
+              "memory": memory}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_speed.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()
