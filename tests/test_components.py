@@ -10,9 +10,10 @@ import pytest
 
 from hemofmu.components import REGISTRY
 from hemofmu.components.base import Component, Scope
+from hemofmu.components.coronary import CoronaryCirculation
 from hemofmu.components.heart import Pacemaker, Ventricle
 from hemofmu.components.valves import Valve
-from hemofmu.components.vessels import Atrium, Compliance, Inertance, Resistor
+from hemofmu.components.vessels import Atrium, Compliance, Inertance, PressureSource, Resistor
 
 
 def build(cls: type[Component], **options: float) -> tuple[Scope, dict[str, ca.SX]]:
@@ -43,7 +44,8 @@ def param_values(params: dict[str, ca.SX], **values: float) -> list[tuple[ca.SX,
 
 
 def test_registry_names_every_component_class() -> None:
-    classes = (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker)
+    classes = (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
+               PressureSource, CoronaryCirculation)
     expected = {cls.__name__: cls for cls in classes}
     assert expected == REGISTRY
 

@@ -211,7 +211,8 @@ def test_directional_derivative_is_exact(fmus: dict[str, Path]) -> None:
     derivative = runner.slave.getDirectionalDerivative([vr["P_as"]], [vr["SAC.arteries.V"]], [1.0])
     assert derivative[0] == pytest.approx(1.0 / 0.28, rel=1e-12)
     # the volume balance: sum of all volume derivatives does not change with any state
-    volumes = [n for n in runner.vr if n.startswith("der(") and n.endswith(".V)")]
+    dae = load_model("normal").dae
+    volumes = [f"der({n})" for n in dae.x_names if dae.units[n] == "ml"]
     for known in ("SAC.arteries.V", "LH.ventricle.V", "PVC.veins.V"):
         column = runner.slave.getDirectionalDerivative([vr[n] for n in volumes], [vr[known]],
                                                        [1.0])

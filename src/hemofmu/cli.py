@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from hemofmu.errors import InputError
-from hemofmu.scenarios import load_scenario, scenario_names
+from hemofmu.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
 
 TABLE_KEYS = (
     ("cardiac_output_l_min", "cardiac output", "L/min"),
@@ -36,6 +36,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     """Print every scenario with its description."""
     for name in scenario_names():
         print(f"{name:<10} {load_scenario(name).description}")
+    for name in scenario_names(folder=UNITS):
+        print(f"{name:<10} (unit, for build-fmu) {load_scenario(name, folder=UNITS).description}")
     return 0
 
 
@@ -56,7 +58,8 @@ def cmd_build_fmu(args: argparse.Namespace) -> int:
     from hemofmu.codegen.build import build_fmu, scenario_spec
     from hemofmu.model import load_model
 
-    spec = scenario_spec(load_model(args.scenario), args.fmi_type)
+    folder = UNITS if args.scenario in scenario_names(folder=UNITS) else SCENARIOS
+    spec = scenario_spec(load_model(args.scenario, folder=folder), args.fmi_type)
     path = build_fmu(spec, Path(args.out))
     print(f"wrote {path} ({spec.identifier}, FMI 2.0 {'+'.join(spec.fmi_types)})")
     return 0
@@ -85,7 +88,7 @@ def parser() -> argparse.ArgumentParser:
                      help="reference: CasADi IDAS; fmu: the compiled FMU through fmpy")
     sim.set_defaults(func=cmd_simulate)
     fmu = sub.add_parser("build-fmu", help="build the FMI 2.0 FMU of a scenario")
-    fmu.add_argument("scenario")
+    fmu.add_argument("scenario", help="a scenario, or a unit of models/units/")
     fmu.add_argument("--out", required=True, help="the .fmu file to write")
     fmu.add_argument("--fmi-type", default="both", choices=("cs", "me", "both"))
     fmu.set_defaults(func=cmd_build_fmu)

@@ -46,6 +46,7 @@ class Dae:
     units: dict[str, str]
     parameter_specs: dict[str, ParameterSpec]
     aliases: dict[str, str]
+    u_start: tuple[float, ...] = ()
     blood_volume_name: str = "V_total"
 
     @property

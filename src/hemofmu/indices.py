@@ -10,7 +10,7 @@ import numpy as np
 from hemofmu.result import Result
 
 ML_S_TO_L_MIN = 60.0 / 1000.0
-BeatStat = Callable[[np.ndarray, np.ndarray], float]
+BeatStat = Callable[..., float]
 
 
 def beat_mean(t: np.ndarray, v: np.ndarray) -> float:
@@ -43,8 +43,31 @@ def flow_l_min(t: np.ndarray, v: np.ndarray) -> float:
     return beat_mean(t, v) * ML_S_TO_L_MIN
 
 
-# summary key -> (signal, per-beat statistic); keys whose signal the model lacks are skipped
-BEAT_INDICES: dict[str, tuple[str, BeatStat]] = {
+def flow_ml_min(t: np.ndarray, v: np.ndarray) -> float:
+    """Mean flow over the beat in ml/min from ml/s."""
+    return beat_mean(t, v) * 60.0
+
+
+EJECTION_FLOW = 1e-3  # ml/s: aortic flow above this is ejection, below it a closed-valve leak
+
+
+def diastolic_fraction(t: np.ndarray, flow: np.ndarray, p_lv: np.ndarray, p_la: np.ndarray,
+                       q_ao: np.ndarray) -> float:
+    """Share of the beat's `flow` volume that passes in diastole.
+
+    Systole is the textbook S1-S2 interval: from mitral closure (P_lv first rises above P_la)
+    to aortic closure (the last sample of forward aortic flow); diastole is the rest.
+    """
+    closing = np.flatnonzero(p_lv > p_la)
+    ejecting = np.flatnonzero(q_ao > EJECTION_FLOW)
+    systole = np.zeros(len(t), dtype=bool)
+    if len(closing) and len(ejecting):
+        systole[closing[0]: ejecting[-1] + 1] = True
+    return float(np.trapezoid(np.where(systole, 0.0, flow), t) / np.trapezoid(flow, t))
+
+
+# summary key -> (signal(s), per-beat statistic); keys whose signals the model lacks are skipped
+BEAT_INDICES: dict[str, tuple[str | tuple[str, ...], BeatStat]] = {
     "cardiac_output_l_min": ("Q_ao", flow_l_min),
     "stroke_volume_ml": ("Q_ao", stroke_volume),
     "lv_ejection_fraction": ("V_lv", ejection_fraction),
@@ -61,16 +84,22 @@ BEAT_INDICES: dict[str, tuple[str, BeatStat]] = {
     "pa_systolic_mmhg": ("P_ap", beat_max),
     "pa_diastolic_mmhg": ("P_ap", beat_min),
     "pa_mean_mmhg": ("P_ap", beat_mean),
+    "coronary_flow_ml_min": ("Q_art", flow_ml_min),
+    "coronary_diastolic_fraction": (("Q_art", "P_lv", "P_la", "Q_ao"), diastolic_fraction),
+    "coronary_venous_mean_mmhg": ("P_ven", beat_mean),
+    "coronary_venous_max_mmhg": ("P_ven", beat_max),
+    "capillary_to_vein_min_ml_s": ("CC.Q_capillary_to_vein", beat_min),
 }
 
 
-def per_beat(result: Result, signal: str, stat: BeatStat, beats: int) -> list[float]:
-    """The statistic of `signal` in each of the last `beats` complete beats."""
+def per_beat(result: Result, signals: tuple[str, ...], stat: BeatStat,
+             beats: int) -> list[float]:
+    """The statistic of `signals` in each of the last `beats` complete beats."""
     starts = result.beat_starts[-beats - 1:]
     values = []
     for a, b in itertools.pairwise(starts):
         mask = result.window(a, b)
-        values.append(stat(result.t[mask], result[signal][mask]))
+        values.append(stat(result.t[mask], *(result[s][mask] for s in signals)))
     return values
 
 
@@ -83,8 +112,9 @@ def summarize(result: Result, beats: int = 5) -> dict[str, float | bool | int]:
     a, b = result.last_beats(beats)
     summary: dict[str, float | bool | int] = {"heart_rate_bpm": 60.0 * beats / (b - a)}
     for key, (signal, stat) in BEAT_INDICES.items():
-        if signal in result.signals:
-            summary[key] = float(np.mean(per_beat(result, signal, stat, beats)))
+        signals = (signal,) if isinstance(signal, str) else signal
+        if all(s in result.signals for s in signals):
+            summary[key] = float(np.mean(per_beat(result, signals, stat, beats)))
     volume = result["V_total"]
     summary["blood_volume_ml"] = float(volume[-1])
     summary["blood_volume_drift_ml"] = float(volume[-1] - volume[0])

@@ -13,8 +13,8 @@ from hemofmu.dae import Dae
 from hemofmu.errors import InputError
 from hemofmu.netlist import load_netlist
 from hemofmu.network import flatten
-from hemofmu.parameters import check_entry, load_parameter_file, resolve_values
-from hemofmu.scenarios import Event, Scenario, load_scenario
+from hemofmu.parameters import check_entry, load_parameter_files, resolve_values
+from hemofmu.scenarios import SCENARIOS, Event, Scenario, load_scenario
 
 
 @lru_cache(maxsize=8)
@@ -62,14 +62,14 @@ def checked_index(dae: Dae, name: str, value: float, source: str) -> int:
     return index
 
 
-def load_model(scenario_name: str, root: Path | None = None) -> Model:
-    """Load and check a scenario, its netlist and parameters, and flatten the model."""
-    scenario = load_scenario(scenario_name, root)
+def load_model(scenario_name: str, root: Path | None = None, folder: str = SCENARIOS) -> Model:
+    """Load and check a scenario (or a unit), its netlist and parameters; flatten the model."""
+    scenario = load_scenario(scenario_name, root, folder)
     dae = dae_of_netlist(scenario.netlist)
-    entries = load_parameter_file(scenario.parameter_file)
+    entries = load_parameter_files(scenario.parameter_files)
     entries.update(scenario.overrides)
     values = resolve_values(entries, dae.parameter_specs, dae.aliases,
-                            str(scenario.parameter_file))
+                            " + ".join(str(f) for f in scenario.parameter_files))
     for event in scenario.events:
         name = dae.aliases.get(event.name, event.name)
         if name not in dae.parameter_specs:

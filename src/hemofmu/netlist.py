@@ -11,7 +11,7 @@ from hemofmu.errors import InputError
 from hemofmu.parameters import read_toml
 
 NETLIST_KEYS = {"description", "components", "blocks", "connections", "signals", "outputs",
-                "aliases"}
+                "aliases", "inputs"}
 BLOCK_KEYS = {"description", "components", "connections", "ports"}
 
 
@@ -34,6 +34,7 @@ class Netlist:
     signals: tuple[tuple[str, str], ...]
     outputs: dict[str, str]
     aliases: dict[str, str]
+    inputs: dict[str, tuple[str, float]]
 
 
 def _instance(source: str, path: str, raw: object) -> Instance:
@@ -71,6 +72,21 @@ def _check_keys(source: str, key: str, table: dict, allowed: set[str]) -> None:
         raise InputError(source, f"{key}{sorted(unknown)[0]}", "unknown key")
 
 
+def _inputs(source: str, raw: object) -> dict[str, tuple[str, float]]:
+    """`[inputs]`: FMI name -> (open signal input it names, start value)."""
+    if not isinstance(raw, dict):
+        raise InputError(source, "inputs", "expected a table NAME = {signal = ..., start = ...}")
+    inputs = {}
+    for name, entry in raw.items():
+        if not isinstance(entry, dict) or not isinstance(entry.get("signal"), str):
+            raise InputError(source, f"inputs.{name}", "needs signal = \"component.input\"")
+        start = entry.get("start", 0.0)
+        if isinstance(start, bool) or not isinstance(start, int | float):
+            raise InputError(source, f"inputs.{name}.start", f"must be a number, got {start!r}")
+        inputs[name] = (entry["signal"], float(start))
+    return inputs
+
+
 def load_netlist(path: Path) -> Netlist:
     """Parse a netlist TOML file into resolved instances and connections."""
     source = str(path)
@@ -98,4 +114,5 @@ def load_netlist(path: Path) -> Netlist:
         signals=tuple(signals),
         outputs=dict(data.get("outputs", {})),
         aliases=dict(data.get("aliases", {})),
+        inputs=_inputs(source, data.get("inputs", {})),
     )

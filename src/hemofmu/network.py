@@ -76,8 +76,25 @@ def _signal_substitution(netlist: Netlist, scopes: list[Scope]) -> tuple[list[ca
     return targets, values, list(inputs.values())
 
 
+def _input_names(netlist: Netlist, open_inputs: list[Variable]) -> tuple[tuple[str, ...],
+                                                                         tuple[float, ...]]:
+    """Model input names (renamed by the netlist's [inputs]) and their start values."""
+    renamed = {signal: (name, start) for name, (signal, start) in netlist.inputs.items()}
+    known = {v.name for v in open_inputs}
+    for signal in renamed:
+        if signal not in known:
+            raise InputError(netlist.source, f"inputs.{renamed[signal][0]}",
+                             f"{signal!r} is not an unconnected signal input")
+    pairs = [renamed.get(v.name, (v.name, 0.0)) for v in open_inputs]
+    return tuple(n for n, _ in pairs), tuple(s for _, s in pairs)
+
+
 def _start_state(scopes: list[Scope], x: ca.SX, blood_volume: ca.SX) -> ca.SX:
-    """Start values, then the blood-volume deficit shared by compliances in proportion to C."""
+    """Start values, then the blood-volume deficit shared by compliances in proportion to C.
+
+    Only for models with compliances (`holds_blood` with a fill weight); an open-loop unit
+    starts from its components' start values and has no `blood_volume` parameter.
+    """
     starts = ca.vertcat(*[v.start for s in scopes for v in s.states])
     volumes = sum((v for s in scopes for v in s.blood_volume), ca.SX(0))
     offsets = [0]
@@ -105,9 +122,12 @@ def flatten(netlist: Netlist) -> Dae:
     u = ca.vertcat(*[v.symbol for v in open_inputs])
     specs = {f"{s.path}.{spec.name}": spec for s in scopes for spec in s.parameter_specs}
     p_syms = [sym for s in scopes for sym in s.parameters.values()]
+    distributes = any(s.fill_weights for s in scopes)
     blood_volume = ca.SX.sym(BLOOD_VOLUME.name)
-    specs[BLOOD_VOLUME.name] = BLOOD_VOLUME
-    p = ca.vertcat(*p_syms, blood_volume)
+    if distributes:
+        specs[BLOOD_VOLUME.name] = BLOOD_VOLUME
+        p_syms.append(blood_volume)
+    p = ca.vertcat(*p_syms)
 
     def connect_signals(expr: ca.SX) -> ca.SX:
         for _ in range(len(targets) + 1):
@@ -151,17 +171,21 @@ def flatten(netlist: Netlist) -> Dae:
         if target not in specs:
             raise InputError(netlist.source, f"aliases.{alias}", f"no parameter {target!r}")
     units.update({name: spec.unit for name, spec in specs.items()})
+    input_names, input_starts = _input_names(netlist, open_inputs)
+    units.update({name: var.unit for name, var in zip(input_names, open_inputs, strict=True)})
     return Dae(
         t=time, x=x, z=z, u=u, p=p, m=m,
         ode=resolve(ca.vertcat(*[d for s in scopes for d in s.derivatives])),
         alg=resolve(ca.vertcat(*torn.residuals)),
         guard=resolve(ca.vertcat(*[g for s in scopes for g in s.guards])),
         y=resolve(ca.vertcat(*y_exprs)),
-        x0=_start_state(scopes, x, blood_volume),
+        x0=_start_state(scopes, x, blood_volume) if distributes else
+        ca.vertcat(*[v.start for v in states]),
         z0=ca.DM([algebraics[j].start for j in torn.kept]),
         x_names=tuple(v.name for v in states),
         z_names=tuple(algebraics[j].name for j in torn.kept),
-        u_names=tuple(v.name for v in open_inputs),
+        u_names=input_names,
+        u_start=input_starts,
         p_names=tuple(specs),
         m_names=tuple(v.name for v in modes),
         y_names=tuple(y_names),

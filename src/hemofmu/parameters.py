@@ -75,6 +75,17 @@ def load_parameter_file(path: Path) -> dict[str, Entry]:
     return flatten_entries(data["values"], str(path))
 
 
+def load_parameter_files(paths: tuple[Path, ...]) -> dict[str, Entry]:
+    """Merge several parameter files; a name given in two of them is an error."""
+    entries: dict[str, Entry] = {}
+    for path in paths:
+        for name, entry in load_parameter_file(path).items():
+            if name in entries:
+                raise InputError(str(path), name, f"also set in {entries[name].origin}")
+            entries[name] = entry
+    return entries
+
+
 def check_entry(name: str, entry: Entry, spec: ParameterSpec) -> None:
     """Unit and sign checks of one entry against what the model declares."""
     if normalise_unit(entry.unit) != normalise_unit(spec.unit):

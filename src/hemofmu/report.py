@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hemofmu.fig5 import fig5
 from hemofmu.outputs import write_outputs
 from hemofmu.plots import plot_fig2, plot_pv_loops
 from hemofmu.runner import Run, run_scenario, write_run
@@ -12,7 +13,10 @@ from hemofmu.scenarios import scenario_names
 REPORT_KEYS = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic_mmhg",
                "aortic_mean_mmhg", "la_mean_mmhg", "ra_mean_mmhg", "pa_systolic_mmhg",
                "pa_diastolic_mmhg", "pa_mean_mmhg", "lv_ejection_fraction",
-               "rv_ejection_fraction", "lv_edv_ml", "blood_volume_drift_ml",
+               "rv_ejection_fraction", "lv_edv_ml", "lv_peak_pressure_mmhg",
+               "coronary_flow_ml_min", "coronary_diastolic_fraction",
+               "coronary_venous_mean_mmhg", "coronary_venous_max_mmhg",
+               "capillary_to_vein_min_ml_s", "blood_volume_drift_ml",
                "periodic_steady_state", "beats_simulated")
 FIG2_SCENARIOS = ("normal", "lhf", "lvad")
 
@@ -30,18 +34,36 @@ def index_table(runs: dict[str, Run]) -> str:
     return "\n".join(lines)
 
 
+def fig5_markdown(table: dict[str, list[dict[str, float]]]) -> str:
+    """The Fig. 5 per-level table: mean and minimum capillary-to-vein flow, venous pressure."""
+    lines = ["| perfusion, mmHg | condition | Q_cap->vein mean, ml/s | min, ml/s "
+             "| P_ven mean, mmHg |", "|---|---|---|---|---|"]
+    for condition, rows in table.items():
+        lines += [f"| {r['perfusion_mmhg']:.0f} | {condition} | "
+                  f"{r['capillary_to_vein_mean_ml_s']:.3f} | {r['capillary_to_vein_min_ml_s']:.3f}"
+                  f" | {r['coronary_venous_mean_mmhg']:.2f} |" for r in rows]
+    return "\n".join(lines)
+
+
 def build_report(out: Path) -> Path:
     """Simulate every scenario into out/SCENARIO/ and write out/report.md with figures."""
     runs = {name: run_scenario(name) for name in scenario_names()}
     for name, run in runs.items():
         write_run(out / name, run)
     fig2 = {name: runs[name].result for name in FIG2_SCENARIOS if name in runs}
+    fig5_table = fig5(runs["normal"].result, out)
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the reference solver (CasADi IDAS, valve switches "
         "located as events) to periodic steady state; indices averaged over the last 5 beats.",
         "", index_table(runs), "",
         "![Fig. 2: P_la and P_as](fig2_pressures.png)", "",
+        "## Coronary circulation (paper Fig. 5)", "",
+        "The open-loop coronary unit FMU driven by a co-simulation master: one steady beat of "
+        "P_lv and of the aortic pulse from `normal`, the mean perfusion pressure stepped "
+        "through 60-140 mmHg, P_ra = 4 mmHg; A normal, B sinus occlusion.", "",
+        fig5_markdown(fig5_table), "",
+        "![Fig. 5: capillary-to-vein flow](fig5_coronary.png)", "",
         "![PV loops](pv_loops.png)", "",
     ])
     write_outputs(out, {

@@ -43,8 +43,8 @@ def run_scenario(name: str, duration: float | None = None, show_progress: bool =
     model = load_model(name, root)
     total = duration if duration is not None else model.scenario.duration
     experiment = Experiment(duration=total, until_periodic=duration is None)
-    with tqdm(total=round(total, 1), unit="s", desc=name, disable=not show_progress,
-              leave=False) as bar:
+    with tqdm(total=round(total, 1), unit="s", desc=name, leave=False,
+              disable=None if show_progress else True) as bar:
         def progress(t: float) -> None:
             bar.update(round(t, 1) - bar.n)
 

@@ -28,7 +28,7 @@ class Scenario:
     name: str
     description: str
     netlist: Path
-    parameter_file: Path
+    parameter_files: tuple[Path, ...]
     duration: float
     overrides: dict[str, Entry] = field(default_factory=dict)
     events: tuple[Event, ...] = ()
@@ -39,10 +39,16 @@ def models_root() -> Path:
     return Path(__file__).resolve().parents[2] / "models"
 
 
-def scenario_names(root: Path | None = None) -> list[str]:
-    """Names of all scenario files in `models/scenarios/`."""
-    folder = (root or models_root()) / "scenarios"
-    return sorted(path.stem for path in folder.glob("*.toml"))
+SCENARIOS, UNITS = "scenarios", "units"
+
+
+def scenario_names(root: Path | None = None, folder: str = SCENARIOS) -> list[str]:
+    """Names of the scenario files in `models/scenarios/` (or of the units in `models/units/`).
+
+    A unit is a scenario-like file for an open-loop part (inputs instead of a closed loop),
+    built as its own FMU.
+    """
+    return sorted(path.stem for path in ((root or models_root()) / folder).glob("*.toml"))
 
 
 def parse_events(raw: object, origin: str) -> tuple[Event, ...]:
@@ -63,20 +69,22 @@ def parse_events(raw: object, origin: str) -> tuple[Event, ...]:
     return tuple(sorted(events, key=lambda e: e.time))
 
 
-def load_scenario(name: str, root: Path | None = None, _seen: tuple[str, ...] = ()) -> Scenario:
-    """Read `models/scenarios/NAME.toml`, following `extends` to its parent scenario."""
+def load_scenario(name: str, root: Path | None = None, folder: str = SCENARIOS,
+                  _seen: tuple[str, ...] = ()) -> Scenario:
+    """Read `models/FOLDER/NAME.toml`, following `extends` to its parent."""
     root = root or models_root()
-    path = root / "scenarios" / f"{name}.toml"
+    path = root / folder / f"{name}.toml"
     if not path.is_file():
-        known = ", ".join(scenario_names(root))
-        raise InputError(str(path), name, f"unknown scenario (known: {known})")
+        known = ", ".join(scenario_names(root, folder))
+        raise InputError(str(path), name, f"unknown {folder[:-1]} (known: {known})")
     if name in _seen:
         raise InputError(str(path), "extends", f"circular extends through {name!r}")
     data = read_toml(path)
     unknown = set(data) - SCENARIO_KEYS
     if unknown:
         raise InputError(str(path), sorted(unknown)[0], "unknown key in scenario")
-    parent = load_scenario(data["extends"], root, (*_seen, name)) if "extends" in data else None
+    parent = (load_scenario(data["extends"], root, folder, (*_seen, name))
+              if "extends" in data else None)
     overrides = dict(parent.overrides) if parent else {}
     overrides.update(flatten_entries(data.get("overrides", {}), str(path)))
     events = (parent.events if parent else ()) + parse_events(data.get("events", []), str(path))
@@ -84,14 +92,18 @@ def load_scenario(name: str, root: Path | None = None, _seen: tuple[str, ...] = 
     if isinstance(duration, bool) or not isinstance(duration, int | float) or duration <= 0:
         raise InputError(str(path), "duration", f"must be a positive number, got {duration!r}")
     netlist = data.get("netlist", parent.netlist.stem if parent else "circulation")
-    parameters = data.get("parameters", parent.parameter_file.stem if parent else None)
+    parameters = data.get("parameters",
+                          [f.stem for f in parent.parameter_files] if parent else None)
     if parameters is None:
         raise InputError(str(path), "parameters", "missing base parameter set")
+    parameters = [parameters] if isinstance(parameters, str) else parameters
+    if not parameters or not all(isinstance(name, str) for name in parameters):
+        raise InputError(str(path), "parameters", "expected a parameter-set name or a list")
     return Scenario(
         name=name,
         description=str(data.get("description", parent.description if parent else "")),
         netlist=root / f"{netlist}.toml",
-        parameter_file=root / "parameters" / f"{parameters}.toml",
+        parameter_files=tuple(root / "parameters" / f"{name}.toml" for name in parameters),
         duration=float(duration),
         overrides=overrides,
         events=tuple(sorted(events, key=lambda e: e.time)),

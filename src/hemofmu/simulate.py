@@ -208,7 +208,8 @@ def _to_result(dae: Dae, trace: Trace, beats: list[float], periodic: bool, chang
                located: int, applied: list[tuple[float, str, float]]) -> Result:
     n = len(trace.t)
     columns = [np.array(trace.t)[None, :], np.array(trace.x).T, np.array(trace.z).T,
-               np.zeros((dae.u.numel(), n)), np.array(trace.p).T, np.array(trace.m).T]
+               np.tile(np.array(dae.u_start, dtype=float)[:, None], (1, n)),
+               np.array(trace.p).T, np.array(trace.m).T]
     y = np.asarray(dae.f_output.map(n)(*columns))
     signals = {name: y[i] for i, name in enumerate(dae.y_names)}
     signals.update({name: columns[1][i] for i, name in enumerate(dae.x_names)})
@@ -225,7 +226,7 @@ def simulate(model: Model, experiment: Experiment,
     solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)
     p = model.parameters.copy()
     x0, z0 = (np.asarray(v).ravel() for v in dae.f_start(p))
-    u = np.zeros(dae.u.numel())
+    u = np.array(dae.u_start, dtype=float)
     m, z = solver.consistent_modes(0.0, x0, z0, u, p, np.zeros(dae.m.numel()))
     s = State(0.0, x0, z, u, p, m)
     trace = Trace()

@@ -37,7 +37,6 @@ class FmuSpec:
     identifier: str
     description: str
     fmi_types: tuple[str, ...] = ("cs", "me")
-    input_starts: tuple[tuple[str, float], ...] = ()
 
 
 def kernel_sizes(dae: Dae) -> dict[str, int]:
@@ -55,7 +54,8 @@ def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
     """Write all C sources into `folder`; returns (guid, modelDescription text)."""
     folder.mkdir(parents=True, exist_ok=True)
     generate_kernel(spec.dae, "hm_kernel.c", str(folder))
-    table = variable_table(spec.dae, spec.parameters, dict(spec.input_starts))
+    table = variable_table(spec.dae, spec.parameters,
+                           dict(zip(spec.dae.u_names, spec.dae.u_start, strict=True)))
     digest = hashlib.sha256((folder / "hm_kernel.c").read_bytes())
     digest.update(repr([(v.name, v.vr, v.start, v.variability) for v in table]).encode())
     digest.update(spec.identifier.encode())

@@ -1,11 +1,13 @@
 """Component library: every block family in its own module; `REGISTRY` maps netlist type names."""
 
 from hemofmu.components.base import Component
+from hemofmu.components.coronary import CoronaryCirculation
 from hemofmu.components.heart import Pacemaker, Ventricle
 from hemofmu.components.valves import Valve
-from hemofmu.components.vessels import Atrium, Compliance, Inertance, Resistor
+from hemofmu.components.vessels import Atrium, Compliance, Inertance, PressureSource, Resistor
 
 REGISTRY: dict[str, type[Component]] = {
     cls.__name__: cls
-    for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker)
+    for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
+                PressureSource, CoronaryCirculation)
 }

@@ -72,7 +72,8 @@ class Ventricle(Component):
     | kR        | s/ml    | ejection-rate correction              |
     | C         | mmHg    | external pressure offset              |
 
-    Signal input `activation` e(t). Option `start_volume` (ml).
+    Signal input `activation` e(t); signal output `pressure` (P_v, mmHg).
+    Option `start_volume` (ml).
     Reference: Ferrari (PhD thesis); Ursino 1998, Am J Physiol 275:H1733.
     """
 
@@ -101,4 +102,5 @@ class Ventricle(Component):
         c.residual(inlet.p - pressure)
         c.residual(outlet.p - pressure)
         c.output("P", pressure, "mmHg")
+        c.signal_out("pressure", pressure)
         c.holds_blood(volume)

@@ -51,6 +51,22 @@ class Atrium(Compliance):
     """
 
 
+class PressureSource(Component):
+    """A node held at a prescribed pressure: the boundary of an open-loop unit.
+
+        port ──( P )
+               ┴
+
+    Equation: port.p = pressure, with `pressure` a signal input (a model input when left
+    unconnected); the flow through the port is whatever the network draws.
+    """
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        port = c.port("port")
+        c.residual(port.p - c.signal_in("pressure", "mmHg"))
+        c.output("q", -port.q, "ml/s")
+
+
 class Resistor(OnePort):
     """A linear (Poiseuille) resistance.
 

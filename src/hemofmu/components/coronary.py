@@ -1,0 +1,129 @@
+"""The coronary circulation (CC) block of the paper, Eqs. 2-19.
+
+        inlet (aortic root, P_il)
+          │ Q_art
+        [R_lca]                             Eq. 2
+          │ P_lca (bifurcation)
+     ┌────┴─────┐
+  Q_lcx1      Q_lad1       forward R_x1 / backward R_x1 + beta V_x^-2   Eqs. 6, 7, 11, 12
+  [lcx bed]   [lad bed]    P_x = (V_x - V0_x) / C_x + P_sqz, P_sqz = k_sqz P_lv   Eqs. 3, 4
+  Q_lcx2      Q_lad2       forward R_x2 / backward R_x2 + beta V_x^-2   Eqs. 8, 9, 13, 14
+     └────┬─────┘
+          │ P_ven = V_ven / chi_ven exp(sigma (V_ven - V_ven0))          Eq. 5
+     ┌────┴─────┐
+   Q_ven      Q_ex         sinus and extraordinary (Thebesian) drainage  Eqs. 10, 15, 16
+   sinus      thebesian    ports, both to the right atrium (P_ra)
+    dV_lcx/dt = Q_lcx1 - Q_lcx2, dV_lad/dt = Q_lad1 - Q_lad2,
+    dV_ven/dt = Q_lcx2 + Q_lad2 - Q_ven - Q_ex                            Eqs. 17-19
+
+Readings of the typeset equations (subscripts are garbled in the source):
+- Eq. 3 is the lcx bed: P_lcx = V_lcx / C_lcx + P_sqz (printed as P_lca, C_lca).
+- Eqs. 6-16: a flow is "forward" (towards the right atrium) when its upstream pressure is at
+  least the downstream one, with the plain resistance; otherwise "backward" with
+  R + beta V^-2, V the volume of the capillary bed it touches (Eqs. 11-14) or of the veins
+  (Eqs. 15, 16). Eq. 16 (Q_ex, with the offset P_venoff) is switched the same way: plain R_ex
+  forward, R_ex + beta V_ven^-2 backward. Each direction is a mode with an event.
+- Each capillary bed has an unstressed volume V0 (0 gives the paper's Eq. 3 exactly); V in
+  beta V^-2 is floored at V_FLOOR so the collapsed-vessel resistance stays finite.
+
+| parameter | unit | meaning |
+|---|---|---|
+| R_lca | mmHg*s/ml | coronary arterial resistance |
+| R_lcx1, R_lad1 | mmHg*s/ml | capillary inflow resistances |
+| R_lcx2, R_lad2 | mmHg*s/ml | capillary outflow resistances |
+| C_lcx, C_lad | ml/mmHg | capillary compliances |
+| V0_lcx, V0_lad | ml | capillary unstressed volumes |
+| k_sqz | 1 | squeeze: P_sqz = k_sqz P_lv |
+| beta | mmHg*s*ml | backward volume-dependent resistance |
+| chi_ven | ml/mmHg | venous compliance scale |
+| sigma | 1/ml | venous exponent |
+| V_ven0 | ml | venous reference volume |
+| R_ven | mmHg*s/ml | coronary sinus resistance (occlusion: very large) |
+| R_ex | mmHg*s/ml | extraordinary venous resistance |
+| P_venoff | mmHg | extraordinary path pressure offset |
+
+Signal input `P_lv` (mmHg). References: Schreiner, Neumann & Mohl 1990 (IEEE TBME 37:956);
+Lim et al. 2009 (J Physiol Sci 59:307), combined as in the paper.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from hemofmu.components.base import Component, ParameterSpec, Scope
+
+V_FLOOR = 1e-3  # ml: floor of V in beta V^-2
+
+
+def directional_flow(c: Scope, name: str, upstream: ca.SX, downstream: ca.SX,
+                     resistance: ca.SX, backward_extra: ca.SX) -> ca.SX:
+    """Flow (ml/s) with resistance R forward and R + backward_extra backward (Eqs. 6-16)."""
+    forward = c.mode(f"{name}.forward", f"1 when {name} flows downstream")
+    drop = upstream - downstream
+    c.guard(forward, drop)
+    flow = drop / ca.if_else(forward > 0.5, resistance, resistance + backward_extra)
+    c.output(name, flow, "ml/s")
+    return flow
+
+
+class CoronaryCirculation(Component):
+    """The CC block, paper Eqs. 2-19 (sketch, readings and parameters: module docstring)."""
+
+    parameters = (
+        ParameterSpec("R_lca", "mmHg*s/ml", "coronary arterial resistance"),
+        ParameterSpec("R_lcx1", "mmHg*s/ml", "lcx inflow resistance"),
+        ParameterSpec("R_lad1", "mmHg*s/ml", "lad inflow resistance"),
+        ParameterSpec("R_lcx2", "mmHg*s/ml", "lcx outflow resistance"),
+        ParameterSpec("R_lad2", "mmHg*s/ml", "lad outflow resistance"),
+        ParameterSpec("C_lcx", "ml/mmHg", "lcx capillary compliance"),
+        ParameterSpec("C_lad", "ml/mmHg", "lad capillary compliance"),
+        ParameterSpec("V0_lcx", "ml", "lcx unstressed volume", positive=False),
+        ParameterSpec("V0_lad", "ml", "lad unstressed volume", positive=False),
+        ParameterSpec("k_sqz", "1", "squeeze fraction of LV pressure", positive=False),
+        ParameterSpec("beta", "mmHg*s*ml", "backward volume-dependent resistance",
+                      positive=False),
+        ParameterSpec("chi_ven", "ml/mmHg", "venous compliance scale"),
+        ParameterSpec("sigma", "1/ml", "venous exponent", positive=False),
+        ParameterSpec("V_ven0", "ml", "venous reference volume", positive=False),
+        ParameterSpec("R_ven", "mmHg*s/ml", "coronary sinus resistance"),
+        ParameterSpec("R_ex", "mmHg*s/ml", "extraordinary venous resistance"),
+        ParameterSpec("P_venoff", "mmHg", "extraordinary path offset", positive=False),
+    )
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        inlet, sinus, thebesian = c.port("inlet"), c.port("sinus"), c.port("thebesian")
+        squeeze = p["k_sqz"] * c.signal_in("P_lv", "mmHg")
+        v_lcx = c.state("V_lcx", "ml", p["V0_lcx"] + p["C_lcx"] * 60.0, "lcx bed volume")
+        v_lad = c.state("V_lad", "ml", p["V0_lad"] + p["C_lad"] * 60.0, "lad bed volume")
+        v_ven = c.state("V_ven", "ml", p["V_ven0"], "coronary venous volume")
+        p_lca = c.algebraic("P_lca", "mmHg", start=90.0, description="bifurcation pressure")
+        p_lcx = (v_lcx - p["V0_lcx"]) / p["C_lcx"] + squeeze
+        p_lad = (v_lad - p["V0_lad"]) / p["C_lad"] + squeeze
+        p_ven = v_ven / p["chi_ven"] * ca.exp(p["sigma"] * (v_ven - p["V_ven0"]))
+        p_ra = sinus.p
+
+        def collapse(volume: ca.SX) -> ca.SX:
+            return p["beta"] / ca.fmax(volume, V_FLOOR) ** 2
+
+        q_lcx1 = directional_flow(c, "Q_lcx1", p_lca, p_lcx, p["R_lcx1"], collapse(v_lcx))
+        q_lad1 = directional_flow(c, "Q_lad1", p_lca, p_lad, p["R_lad1"], collapse(v_lad))
+        q_lcx2 = directional_flow(c, "Q_lcx2", p_lcx, p_ven, p["R_lcx2"], collapse(v_lcx))
+        q_lad2 = directional_flow(c, "Q_lad2", p_lad, p_ven, p["R_lad2"], collapse(v_lad))
+        q_ven = directional_flow(c, "Q_ven", p_ven, p_ra, p["R_ven"], collapse(v_ven))
+        q_ex = directional_flow(c, "Q_ex", p_ven + p["P_venoff"], thebesian.p, p["R_ex"],
+                                collapse(v_ven))
+        q_art = q_lcx1 + q_lad1
+        c.residual(p_lca - (inlet.p - p["R_lca"] * q_art))
+        c.residual(inlet.q - q_art)
+        c.residual(sinus.q + q_ven)
+        c.residual(thebesian.q + q_ex)
+        c.der(v_lcx, q_lcx1 - q_lcx2)
+        c.der(v_lad, q_lad1 - q_lad2)
+        c.der(v_ven, q_lcx2 + q_lad2 - q_ven - q_ex)
+        for name, expr in (("P_lcx", p_lcx), ("P_lad", p_lad), ("P_ven", p_ven),
+                           ("P_sqz", squeeze)):
+            c.output(name, expr, "mmHg")
+        c.output("Q_art", q_art, "ml/s")
+        c.output("Q_capillary_to_vein", q_lcx2 + q_lad2, "ml/s")
+        for volume in (v_lcx, v_lad, v_ven):
+            c.holds_blood(volume)
