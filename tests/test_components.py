@@ -12,6 +12,14 @@ from hemofmu.components import REGISTRY
 from hemofmu.components.base import Component, Scope
 from hemofmu.components.coronary import CoronaryCirculation
 from hemofmu.components.heart import Pacemaker, Ventricle
+from hemofmu.components.vad import (
+    CannulaValve,
+    ElastanceChamber,
+    PneumaticChamber,
+    PneumaticDriver,
+    StoppedCannulaValve,
+    SynchronizedDriver,
+)
 from hemofmu.components.valves import Valve
 from hemofmu.components.vessels import Atrium, Compliance, Inertance, PressureSource, Resistor
 
@@ -45,7 +53,8 @@ def param_values(params: dict[str, ca.SX], **values: float) -> list[tuple[ca.SX,
 
 def test_registry_names_every_component_class() -> None:
     classes = (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
-               PressureSource, CoronaryCirculation)
+               PressureSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
+               PneumaticChamber, ElastanceChamber, CannulaValve, StoppedCannulaValve)
     expected = {cls.__name__: cls for cls in classes}
     assert expected == REGISTRY
 

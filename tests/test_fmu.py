@@ -39,7 +39,7 @@ def references() -> dict[str, dict]:
 
 def compared(summary: dict, reference: dict) -> dict[str, float]:
     """Relative difference of every numeric index present in both."""
-    skip = {"periodic_change", "blood_volume_drift_ml", "valve_events_located"}
+    skip = {"periodic_change", "blood_volume_drift_ml", "mode_events_located"}
     return {key: abs(summary[key] - value) / abs(value) for key, value in reference.items()
             if isinstance(value, float) and key in summary and key not in skip}
 

@@ -69,7 +69,7 @@ def test_summary_of_synthetic_beats() -> None:
     assert s["pa_mean_mmhg"] == pytest.approx(16.0, abs=1e-6)
     assert s["blood_volume_drift_ml"] == 0.0
     assert s["periodic_steady_state"] is True
-    assert s["valve_events_located"] == 7
+    assert s["mode_events_located"] == 7
 
 
 def test_summary_averages_only_the_last_beats() -> None:

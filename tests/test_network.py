@@ -22,9 +22,13 @@ PAPER_SYMBOLS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_vs",
                  "Q_ao", "Q_mi", "Q_tr", "Q_pu", "V_total")
 VALVE_MODES = {"LH.mitral_valve.open", "LH.aortic_valve.open", "RH.tricuspid_valve.open",
                "RH.pulmonary_valve.open"}
+CORONARY_MODES = {f"CC.{flow}.forward" for flow in ("Q_lcx1", "Q_lad1", "Q_lcx2", "Q_lad2",
+                                                     "Q_ven", "Q_ex")}
 VOLUME_STATES = {"LH.atrium.V", "LH.ventricle.V", "SAC.arteries.V", "SAC.periphery.V",
                  "SVC.splanchnic_veins.V", "SVC.extrasplanchnic_veins.V", "RH.atrium.V",
-                 "RH.ventricle.V", "PAC.arteries.V", "PAC.periphery.V", "PVC.veins.V"}
+                 "RH.ventricle.V", "PAC.arteries.V", "PAC.periphery.V", "PVC.veins.V",
+                 "CC.V_lcx", "CC.V_lad", "CC.V_ven"}
+CORONARY_VOLUMES = {"CC.V_lcx", "CC.V_lad", "CC.V_ven"}
 OTHER_STATES = {"pacemaker.phase", "SAC.arterial_line.q", "PAC.arterial_line.q"}
 
 
@@ -59,13 +63,20 @@ def consistent_start(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return x0, z, m
 
 
-def volume_rate_sum(dae: Dae, p: np.ndarray, rng: np.random.Generator,
-                    samples: int) -> tuple[float, float]:
-    """Largest |sum of blood-volume rates| and largest |single rate| over random points."""
-    blood = [i for i, name in enumerate(dae.x_names) if name.endswith(".V")]
+def volume_rate_sum(dae: Dae, p: np.ndarray, rng: np.random.Generator, samples: int,
+                    blood_states: set[str] = VOLUME_STATES) -> tuple[float, float]:
+    """Largest |sum of blood-volume rates| and largest |single rate| over random points.
+
+    The coronary volumes are drawn from 0.5-20 ml: the venous pressure grows like
+    exp(sigma V_ven), and at hundreds of ml its flows would swamp every other rate.
+    """
+    blood = [i for i, name in enumerate(dae.x_names) if name in blood_states]
+    assert len(blood) == len(blood_states)
+    coronary = [i for i, name in enumerate(dae.x_names) if name in CORONARY_VOLUMES]
     worst_sum, scale = 0.0, 0.0
     for _ in range(samples):
         x = rng.uniform(10.0, 500.0, dae.x.numel())
+        x[coronary] = rng.uniform(0.5, 20.0, len(coronary))
         z = rng.uniform(0.0, 150.0, dae.z.numel())
         m = rng.integers(0, 2, dae.m.numel()).astype(float)
         ode = np.asarray(dae.f_dae(rng.uniform(0, 5), x, z, np.zeros(0), p, m)[0]).ravel()
@@ -76,17 +87,17 @@ def volume_rate_sum(dae: Dae, p: np.ndarray, rng: np.random.Generator,
 
 def test_states(dae: Dae) -> None:
     assert set(dae.x_names) == VOLUME_STATES | OTHER_STATES
-    assert len(dae.x_names) == len(VOLUME_STATES) + len(OTHER_STATES) == 14
+    assert len(dae.x_names) == len(VOLUME_STATES) + len(OTHER_STATES) == 17
 
 
-def test_algebraics_are_exactly_the_ventricle_pressures(dae: Dae) -> None:
-    assert set(dae.z_names) == {"LH.ventricle.P_v", "RH.ventricle.P_v"}
-    assert dae.z.numel() == dae.alg.numel() == 2
+def test_algebraics_are_the_ventricle_pressures_and_the_coronary_bifurcation(dae: Dae) -> None:
+    assert set(dae.z_names) == {"LH.ventricle.P_v", "RH.ventricle.P_v", "CC.P_lca"}
+    assert dae.z.numel() == dae.alg.numel() == 3
 
 
-def test_four_valve_modes_and_guards(dae: Dae) -> None:
-    assert set(dae.m_names) == VALVE_MODES
-    assert dae.guard.numel() == 4
+def test_valve_and_coronary_direction_modes_and_guards(dae: Dae) -> None:
+    assert set(dae.m_names) == VALVE_MODES | CORONARY_MODES
+    assert dae.m.numel() == dae.guard.numel() == 10
 
 
 def test_no_open_inputs(dae: Dae) -> None:
@@ -137,14 +148,22 @@ def test_index_one_at_start(normal: Model) -> None:
 
 
 def test_index_one_for_every_valve_configuration(normal: Model) -> None:
+    """All 16 valve configurations, each with a few coronary direction combinations."""
     dae = normal.dae
     x0, z, _ = consistent_start(normal)
     jac = ca.Function("J", dae.inputs, [ca.jacobian(dae.alg, dae.z)])
-    for modes in itertools.product((0.0, 1.0), repeat=4):
-        for activation_time in (0.0, 0.1, 0.2):
-            matrix = np.asarray(jac(activation_time, x0, z, np.zeros(0), normal.parameters,
-                                    np.array(modes)))
-            assert abs(np.linalg.det(matrix)) > 1e-3, modes
+    valves = [dae.index("m", name) for name in sorted(VALVE_MODES)]
+    coronary = [dae.index("m", name) for name in sorted(CORONARY_MODES)]
+    rng = np.random.default_rng(2024)
+    coronary_combos = [np.ones(6), np.zeros(6), *rng.integers(0, 2, (3, 6)).astype(float)]
+    for valve_modes in itertools.product((0.0, 1.0), repeat=4):
+        for coronary_modes in coronary_combos:
+            m = np.zeros(dae.m.numel())
+            m[valves], m[coronary] = valve_modes, coronary_modes
+            for activation_time in (0.0, 0.1, 0.2):
+                matrix = np.asarray(jac(activation_time, x0, z, np.zeros(0),
+                                        normal.parameters, m))
+                assert abs(np.linalg.det(matrix)) > 1e-3, m
 
 
 def test_ventricle_equation_stays_implicit(dae: Dae) -> None:
@@ -172,6 +191,7 @@ def test_start_state_holds_the_blood_volume(scenario: str, volume: float) -> Non
     assert model.value("blood_volume") == volume
     x0, _ = start(model)
     blood = [i for i, name in enumerate(model.dae.x_names) if name in VOLUME_STATES]
+    assert len(blood) == len(VOLUME_STATES)
     assert x0[blood].sum() == pytest.approx(volume, rel=1e-12)
     assert np.all(x0[blood] > 0.0)
 
@@ -190,6 +210,12 @@ def test_start_deficit_shared_in_proportion_to_compliance(normal: Model) -> None
     assert len(offsets) == 9
     assert offsets == pytest.approx([offsets[0]] * len(offsets), abs=1e-9)
     assert offsets[0] < 0.0
+    # The coronary volumes have no fill weight: the deficit leaves them where they start.
+    coronary = [model.dae.index("x", name) for name in sorted(CORONARY_VOLUMES)]
+    x_full, _ = start(normal)
+    assert x0[coronary] == pytest.approx(x_full[coronary], rel=1e-12)
+    assert np.all(x0[coronary] > 0.0)
+    assert x0[model.dae.index("x", "CC.V_ven")] == pytest.approx(normal.value("CC.V_ven0"))
 
 
 def test_removing_a_connection_names_the_unconnected_port(netlist_copy: Path,
@@ -203,7 +229,8 @@ def test_removing_a_connection_names_the_unconnected_port(netlist_copy: Path,
 
 
 def test_unknown_port_reference(netlist_copy: Path, edit: Callable) -> None:
-    edit(netlist_copy, '["LH.outlet", "SAC.inlet"]', '["LH.outlet", "SAC.inlett"]')
+    edit(netlist_copy, '["LH.outlet", "SAC.inlet", "CC.inlet"]',
+         '["LH.outlet", "SAC.inlett", "CC.inlet"]')
     with pytest.raises(InputError) as info:
         flatten(load_netlist(netlist_copy))
     assert info.value.key == "SAC.inlett"
@@ -297,5 +324,7 @@ def test_extra_resistor_and_compliance_add_one_state(netlist_copy: Path, edit: C
     extra = {"PVC.extra_resistance.R": 0.01, "PVC.extra_veins.C": 5.0, "PVC.extra_veins.V0": 50.0}
     values = dict(zip(normal.dae.p_names, normal.parameters, strict=True)) | extra
     p = np.array([values[name] for name in grown.p_names])
-    worst, scale = volume_rate_sum(grown, p, np.random.default_rng(7), 20)
+    worst, scale = volume_rate_sum(grown, p, np.random.default_rng(7), 20,
+                                   VOLUME_STATES | {"PVC.extra_veins.V"})
+    assert scale > 1.0
     assert worst < 1e-9 * scale

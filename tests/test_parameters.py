@@ -22,6 +22,7 @@ AO_R_OPEN = ('R_open = { value = 1.0e-3, unit = "mmHg*s/ml", '
              'R_closed = { value = 1.0e5, unit = "mmHg*s/ml", source = "assumed: tight valve (L)" }'
              '\n\n[values.SAC.arteries]')
 LV_EMAX = 'Emax = { value = 2.95, unit = "mmHg/ml", source = "Ursino 1998 (E_max,lv)" }'
+CC_R_EX = 'R_ex = { value = 6.0, unit = "mmHg*s/ml", source = "PARAMETERS.md s.4 (L)" }'
 
 
 def parameter_file(root: Path) -> Path:
@@ -34,7 +35,7 @@ def load_error(root: Path) -> InputError:
     return info.value
 
 
-def assert_names(error: InputError, path: Path, key: str) -> None:
+def assert_names(error: InputError, path: Path | str, key: str) -> None:
     """The error's source is the file, its key the parameter, and the message says both."""
     assert error.source == str(path)
     assert error.key == key
@@ -168,10 +169,17 @@ def test_missing_parameter_names_the_key(models_copy: Path, edit: Callable) -> N
     assert "missing" in error.message
 
 
-def test_missing_parameter_names_the_file(models_copy: Path, edit: Callable) -> None:
-    path = parameter_file(models_copy)
-    edit(path, LA_C + "\n", "")
-    assert_names(load_error(models_copy), path, "LH.atrium.C")
+@pytest.mark.parametrize(("file", "line", "key"), [("Ursino1998", LA_C, "LH.atrium.C"),
+                                                    ("Coronary", CC_R_EX, "CC.R_ex")])
+def test_missing_parameter_names_the_files(models_copy: Path, edit: Callable, file: str,
+                                           line: str, key: str) -> None:
+    """A missing value could belong in any base file: the error names them all, in order."""
+    folder = models_copy / "parameters"
+    edit(folder / f"{file}.toml", line + "\n", "")
+    error = load_error(models_copy)
+    joined = f"{folder / 'Ursino1998.toml'} + {folder / 'Coronary.toml'}"
+    assert_names(error, joined, key)
+    assert "missing" in error.message
 
 
 @pytest.mark.parametrize(("old", "new"), [

@@ -104,18 +104,31 @@ def test_ventricle_equation_holds_along_the_solution(run: Run) -> None:
 
     The residual itself is amplified by dalg/dP_v (about 1 + kR (V - V0) Emax e / R_open, up
     to ~60 during ejection), so the bound on the pressure error is the Newton correction
-    J^-1 alg, and the raw residual gets the correspondingly looser bound.
+    J^-1 alg, and the raw residual gets the correspondingly looser bound. The algebraics are
+    the two ventricle pressures and the coronary bifurcation pressure CC.P_lca (Eq. 2); the
+    ventricle rows are picked by name, as the residuals that depend on that ventricle's
+    pressure but not on P_lca (the P_lca row sees P_lv through the squeeze).
     """
     dae = run.model.dae
+    assert set(dae.z_names) == {"LH.ventricle.P_v", "RH.ventricle.P_v", "CC.P_lca"}
+    nz = dae.z.numel()
     columns = recorded_columns(run)
     n = columns[0].shape[1]
     alg = np.asarray(dae.f_dae.map(n)(*columns)[1])
-    assert np.max(np.abs(alg)) < 1e-4
-    jac = ca.Function("J", dae.inputs, [ca.jacobian(dae.alg, dae.z)]).map(n)
-    blocks = np.asarray(jac(*columns)).reshape(2, n, 2).transpose(1, 0, 2)
+    jacobian = ca.jacobian(dae.alg, dae.z)
+    jac = ca.Function("J", dae.inputs, [jacobian]).map(n)
+    blocks = np.asarray(jac(*columns)).reshape(nz, n, nz).transpose(1, 0, 2)
     correction = np.linalg.solve(blocks, alg.T[:, :, None])[:, :, 0]
-    assert np.max(np.abs(correction)) < 1e-6
     assert np.min(np.abs(np.linalg.det(blocks))) > 0.5
+    pattern = np.array(ca.DM(jacobian.sparsity(), 1))
+    lca = dae.index("z", "CC.P_lca")
+    for side in ("LH", "RH"):
+        column = dae.index("z", f"{side}.ventricle.P_v")
+        rows = [i for i in range(nz) if pattern[i, column] and not pattern[i, lca]]
+        assert len(rows) == 1, side
+        assert np.max(np.abs(alg[rows[0]])) < 1e-4, side
+        assert np.max(np.abs(correction[:, column])) < 1e-6, side
+    assert np.max(np.abs(correction[:, lca])) < 1e-6
 
 
 def test_modes_consistent_with_guards_everywhere(run: Run) -> None:
@@ -130,7 +143,7 @@ def test_modes_consistent_with_guards_everywhere(run: Run) -> None:
 def test_valve_events(run: Run) -> None:
     result = run.result
     assert result.events_located > 0
-    assert run.summary["valve_events_located"] == result.events_located
+    assert run.summary["mode_events_located"] == result.events_located
     for flow, mode in VALVES.items():
         closed = result[mode] < 0.5
         assert closed.any() and (~closed).any(), mode
@@ -150,5 +163,17 @@ def test_each_valve_opens_and_closes_once_per_beat(run: Run) -> None:
 
 
 def test_events_located_cover_every_switch(run: Run) -> None:
-    switches = sum(np.count_nonzero(np.diff(run.result[mode])) for mode in VALVES.values())
-    assert run.result.events_located == switches
+    """Every located event is a real switch, over all modes (valves and coronary directions).
+
+    An event is one instant: the lcx and lad beds have the same parameters, so their
+    direction modes toggle together, and such an instant is one event with two switches.
+    """
+    modes = run.model.dae.m_names
+    assert set(VALVES.values()) < set(modes)
+    coronary = [mode for mode in modes if mode.startswith("CC.")]
+    assert len(coronary) == 6
+    toggled = np.diff(np.array([run.result[mode] for mode in modes]), axis=1) != 0
+    assert run.result.events_located == np.count_nonzero(toggled.any(axis=0))
+    switches = np.count_nonzero(toggled)
+    valve_switches = sum(np.count_nonzero(np.diff(run.result[mode])) for mode in VALVES.values())
+    assert valve_switches < run.result.events_located <= switches

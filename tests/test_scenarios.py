@@ -12,6 +12,7 @@ from hemofmu.model import load_model
 from hemofmu.scenarios import load_scenario, scenario_names
 
 EMAX_LV = 'Emax_lv = { value = 0.8, unit = "mmHg/ml", source = "PARAMETERS.md s.3 (L)" }'
+BASE_SETS = 'parameters = ["Ursino1998", "Coronary"]'
 
 
 def scenario_file(root: Path, name: str) -> Path:
@@ -31,7 +32,7 @@ def load_error(root: Path, name: str) -> InputError:
 
 
 def test_scenario_names() -> None:
-    assert {"normal", "lhf", "rhf"} <= set(scenario_names())
+    assert {"normal", "lhf", "rhf", "cso"} <= set(scenario_names())
     assert scenario_names() == sorted(scenario_names())
 
 
@@ -40,7 +41,8 @@ def test_normal_scenario(models_dir: Path) -> None:
     assert scenario.name == "normal"
     assert scenario.duration == 120.0
     assert scenario.netlist == models_dir / "circulation.toml"
-    assert scenario.parameter_file == models_dir / "parameters" / "Ursino1998.toml"
+    assert scenario.parameter_files == (models_dir / "parameters" / "Ursino1998.toml",
+                                        models_dir / "parameters" / "Coronary.toml")
     assert scenario.overrides == {}
     assert scenario.events == ()
     assert "Healthy" in scenario.description
@@ -116,19 +118,49 @@ def test_bad_duration(models_copy: Path, edit: Callable, duration: str) -> None:
     assert (error.source, error.key) == (str(path), "duration")
 
 
-def test_missing_base_parameter_set(models_copy: Path, edit: Callable) -> None:
+@pytest.mark.parametrize("replacement", [
+    "", "parameters = []\n", 'parameters = ["Ursino1998", 3]\n',
+    "parameters = 3\n",
+])
+def test_missing_base_parameter_set(models_copy: Path, edit: Callable, replacement: str) -> None:
     path = scenario_file(models_copy, "normal")
-    edit(path, 'parameters = "Ursino1998"\n', "")
+    edit(path, BASE_SETS + "\n", replacement)
     error = load_error(models_copy, "normal")
     assert (error.source, error.key) == (str(path), "parameters")
 
 
-def test_unknown_base_parameter_set(models_copy: Path, edit: Callable) -> None:
-    edit(scenario_file(models_copy, "normal"), 'parameters = "Ursino1998"',
-         'parameters = "Ursino1999"')
+@pytest.mark.parametrize(("sets", "unknown"), [
+    ('["Ursino1999", "Coronary"]', "Ursino1999"),
+    ('["Ursino1998", "Coronari"]', "Coronari"),
+    ('"Ursino1999"', "Ursino1999"),
+])
+def test_unknown_base_parameter_set(models_copy: Path, edit: Callable, sets: str,
+                                    unknown: str) -> None:
+    edit(scenario_file(models_copy, "normal"), BASE_SETS, f"parameters = {sets}")
     error = load_error(models_copy, "normal")
-    assert error.source == str(models_copy / "parameters" / "Ursino1999.toml")
+    assert error.source == str(models_copy / "parameters" / f"{unknown}.toml")
     assert "not found" in error.message
+
+
+def test_single_base_parameter_set_as_a_string(models_copy: Path, edit: Callable) -> None:
+    """`parameters = "NAME"` is a one-file list: here the coronary values then are missing."""
+    edit(scenario_file(models_copy, "normal"), BASE_SETS, 'parameters = "Ursino1998"')
+    assert load_scenario("normal", models_copy).parameter_files == (
+        models_copy / "parameters" / "Ursino1998.toml",)
+    error = load_error(models_copy, "normal")
+    assert error.source == str(models_copy / "parameters" / "Ursino1998.toml")
+    assert error.key.startswith("CC.")
+    assert "missing" in error.message
+
+
+def test_parameter_set_in_two_base_files(models_copy: Path) -> None:
+    folder = models_copy / "parameters"
+    coronary = folder / "Coronary.toml"
+    coronary.write_text(coronary.read_text() + '\n[values.pacemaker]\n'
+                        'HR = { value = 80.0, unit = "1/min" }\n')
+    error = load_error(models_copy, "normal")
+    assert (error.source, error.key) == (str(coronary), "pacemaker.HR")
+    assert str(folder / "Ursino1998.toml") in error.message
 
 
 def test_unknown_netlist(models_copy: Path) -> None:
@@ -153,7 +185,7 @@ def test_extends_inherits_and_overrides(models_copy: Path) -> None:
     assert model.value("Emax_lv") == 0.8
     assert model.value("blood_volume") == 5700.0
     assert model.scenario.duration == 150.0
-    assert model.scenario.parameter_file.name == "Ursino1998.toml"
+    assert model.scenario.parameter_files[0].name == "Ursino1998.toml"
     assert "lhf_fast" in scenario_names(models_copy)
 
 

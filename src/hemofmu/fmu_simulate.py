@@ -18,8 +18,15 @@ from fmpy.fmi2 import FMU2Slave
 
 from hemofmu.codegen.variables import fmi_name
 from hemofmu.model import Model
+from hemofmu.periodic import (
+    HEART_RATE,
+    MAX_COMMON_BEATS,
+    PeriodicMonitor,
+    common_period_beats,
+    moving_states,
+)
 from hemofmu.result import Result
-from hemofmu.simulate import HEART_RATE, PHASE_STATE, Experiment
+from hemofmu.simulate import PHASE_STATE, Experiment
 
 
 class FmuRunner:
@@ -73,10 +80,14 @@ def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
     rate_name = fmi_name(dae, dae.aliases.get(HEART_RATE, HEART_RATE))
     pending = sorted(model.events + experiment.events, key=lambda e: e.time)
     last_event = pending[-1].time if pending else 0.0
-    moving = [k for k, n in enumerate(dae.x_names) if n != PHASE_STATE]
+    moving = moving_states(dae)
     times, rows = [0.0], [runner.get(recorded)]
-    beats, beat_states = [0.0], [rows[0][len(dae.y_names):][moving]]
-    periodic, change, applied = False, float("inf"), []
+    split = len(dae.y_names)
+    monitor = PeriodicMonitor(common_period_beats(dae, model.parameters),
+                              experiment.periodic_tolerance, experiment.min_beats, last_event,
+                              [rows[0][split:][moving]])
+    beats, periodic, applied = [0.0], False, []
+    parameters = model.parameters.copy()
     try:
         while experiment.duration - runner.time > 1e-9:
             phase = runner.get([PHASE_STATE])[0]
@@ -92,17 +103,16 @@ def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
                 rows.append(runner.get(recorded))
             while pending and pending[0].time <= runner.time + 1e-9:
                 event = pending.pop(0)
-                runner.set(fmi_name(dae, dae.aliases.get(event.name, event.name)),
-                           event.entry.value)
+                name = dae.aliases.get(event.name, event.name)
+                runner.set(fmi_name(dae, name), event.entry.value)
+                parameters[dae.index("p", name)] = event.entry.value
                 applied.append((runner.time, event.name, event.entry.value))
             if abs(runner.time - beat_end) < 1e-9:
                 if progress is not None:
                     progress(runner.time)
                 beats.append(runner.time)
-                beat_states.append(rows[-1][len(dae.y_names):][moving])
-                change = float(np.max(np.abs(beat_states[-1] - beat_states[-2])))
-                settled = change < experiment.periodic_tolerance and runner.time >= last_event
-                if settled and len(beats) > experiment.min_beats:
+                monitor.period = common_period_beats(dae, parameters)
+                if monitor.settled(runner.time, rows[-1][split:][moving]):
                     periodic = True
                     if experiment.until_periodic:
                         break
@@ -111,7 +121,8 @@ def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
     data = np.array(rows)
     signals = {name: data[:, k] for k, name in enumerate(recorded)}
     units = {name: dae.units.get(name, "") for name in recorded}
-    return Result(np.array(times), signals, units, beats, periodic, change, 0, applied)
+    return Result(np.array(times), signals, units, beats, periodic, monitor.change, 0, applied,
+                  monitor.period or MAX_COMMON_BEATS)
 
 
 def beats_from_phase(t: np.ndarray, phase: np.ndarray) -> list[float]:

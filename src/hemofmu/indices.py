@@ -92,6 +92,40 @@ BEAT_INDICES: dict[str, tuple[str | tuple[str, ...], BeatStat]] = {
 }
 
 
+def pump_beats(phase: np.ndarray) -> list[np.ndarray]:
+    """Index ranges of the complete pump beats in a window (the pump phase in beats)."""
+    whole = np.floor(phase + 1e-9)
+    starts = np.flatnonzero(np.diff(whole) > 0) + 1
+    return [np.arange(a, b + 1) for a, b in itertools.pairwise(starts)]
+
+
+def pump_stroke_volume(t: np.ndarray, flow: np.ndarray, phase: np.ndarray) -> float:
+    """Volume pumped per pump beat (ml): outflow volume over the window / pump beats in it."""
+    return float(np.trapezoid(flow, t) / (phase[-1] - phase[0]))
+
+
+def per_pump_beat_max(t: np.ndarray, value: np.ndarray, phase: np.ndarray) -> float:
+    """The largest value in each complete pump beat, averaged over the pump beats."""
+    beats = pump_beats(phase)
+    return float(np.mean([np.max(value[k]) for k in beats])) if beats else float("nan")
+
+
+def total_flow_l_min(t: np.ndarray, *flows: np.ndarray) -> float:
+    """Mean of the summed flows (ml/s) in L/min."""
+    return beat_mean(t, np.sum(flows, axis=0)) * ML_S_TO_L_MIN
+
+
+# summary key -> (signals, statistic over the whole averaging window)
+WINDOW_INDICES: dict[str, tuple[tuple[str, ...], BeatStat]] = {
+    "vad_flow_l_min": (("Q_out",), flow_l_min),
+    "vad_stroke_volume_ml": (("Q_out", "phi_vad"), pump_stroke_volume),
+    "vad_fill_fraction": (("fill_vad", "phi_vad"), per_pump_beat_max),
+    "vad_full_fill_beat_fraction": (("full_fill_vad", "phi_vad"), per_pump_beat_max),
+    "vad_full_empty_beat_fraction": (("full_empty_vad", "phi_vad"), per_pump_beat_max),
+    "total_systemic_flow_l_min": (("SAC.arterial_line.q", "Q_art"), total_flow_l_min),
+}
+
+
 def per_beat(result: Result, signals: tuple[str, ...], stat: BeatStat,
              beats: int) -> list[float]:
     """The statistic of `signals` in each of the last `beats` complete beats."""
@@ -104,17 +138,25 @@ def per_beat(result: Result, signals: tuple[str, ...], stat: BeatStat,
 
 
 def summarize(result: Result, beats: int = 5) -> dict[str, float | bool | int]:
-    """The summary.json indices, averaged over the last `beats` complete beats."""
+    """The summary.json indices, averaged over the last `beats` complete beats.
+
+    With an asynchronous pump the average covers at least one common period of heart and
+    pump (`result.common_period_beats`), so every phase relation is weighted equally.
+    """
     complete = len(result.beat_starts) - 1
     if complete < 1:
         raise ValueError("the run holds no complete beat; simulate at least one heartbeat")
-    beats = min(beats, complete)
+    beats = min(max(beats, result.common_period_beats), complete)
     a, b = result.last_beats(beats)
     summary: dict[str, float | bool | int] = {"heart_rate_bpm": 60.0 * beats / (b - a)}
     for key, (signal, stat) in BEAT_INDICES.items():
         signals = (signal,) if isinstance(signal, str) else signal
         if all(s in result.signals for s in signals):
             summary[key] = float(np.mean(per_beat(result, signals, stat, beats)))
+    mask = result.window(a, b)
+    for key, (signals, stat) in WINDOW_INDICES.items():
+        if all(s in result.signals for s in signals):
+            summary[key] = stat(result.t[mask], *(result[s][mask] for s in signals))
     volume = result["V_total"]
     summary["blood_volume_ml"] = float(volume[-1])
     summary["blood_volume_drift_ml"] = float(volume[-1] - volume[0])
@@ -122,5 +164,5 @@ def summarize(result: Result, beats: int = 5) -> dict[str, float | bool | int]:
     summary["periodic_change"] = float(result.periodic_change)
     summary["beats_simulated"] = complete
     summary["beats_averaged"] = beats
-    summary["valve_events_located"] = result.events_located
+    summary["mode_events_located"] = result.events_located
     return summary

@@ -59,6 +59,8 @@ def checked_index(dae: Dae, name: str, value: float, source: str) -> int:
         raise InputError(source, name, f"value must be finite, got {value}")
     if spec.positive and value <= 0.0:
         raise InputError(source, name, f"{spec.description} must be > 0, got {value}")
+    if value > spec.maximum:
+        raise InputError(source, name, f"{spec.description} must be <= {spec.maximum}, got {value}")
     return index
 
 

@@ -12,7 +12,7 @@ from hemofmu.parameters import read_toml
 
 NETLIST_KEYS = {"description", "components", "blocks", "connections", "signals", "outputs",
                 "aliases", "inputs"}
-BLOCK_KEYS = {"description", "components", "connections", "ports"}
+BLOCK_KEYS = {"description", "components", "connections", "ports", "signals"}
 
 
 @dataclass(frozen=True)
@@ -87,26 +87,68 @@ def _inputs(source: str, raw: object) -> dict[str, tuple[str, float]]:
     return inputs
 
 
+def _merge(base: dict, child: dict) -> dict:
+    """A netlist that `extends` another: tables are united (child wins), lists appended."""
+    merged = dict(base)
+    for key, value in child.items():
+        if key == "extends":
+            continue
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            merged[key] = {**base[key], **value}
+        elif isinstance(value, list) and isinstance(base.get(key), list):
+            merged[key] = base[key] + value
+        else:
+            merged[key] = value
+    return merged
+
+
+def _read_netlist_data(path: Path, root: Path, seen: tuple[Path, ...] = ()) -> dict:
+    """The netlist's TOML data with its `extends` (a name or a list, relative to models/)
+    resolved: the bases merged in order, then this file on top."""
+    if path in seen:
+        raise InputError(str(path), "extends", "circular extends")
+    data = read_toml(path)
+    _check_keys(str(path), "", data, NETLIST_KEYS | {"extends"})
+    bases = data.get("extends", [])
+    merged: dict = {}
+    for base in [bases] if isinstance(bases, str) else bases:
+        merged = _merge(merged, _read_netlist_data(root / f"{base}.toml", root, (*seen, path)))
+    return _merge(merged, data)
+
+
+def _block_table(source: str, folder: Path, block: str, table: dict) -> dict:
+    """A block's table, its `template` (models/blocks/NAME.toml) filled in."""
+    _check_keys(source, f"blocks.{block}.", table, BLOCK_KEYS | {"template"})
+    if "template" not in table:
+        return table
+    template_path = folder / "blocks" / f"{table['template']}.toml"
+    template = read_toml(template_path)
+    _check_keys(str(template_path), "", template, BLOCK_KEYS)
+    return {**template, **{k: v for k, v in table.items() if k != "template"}}
+
+
 def load_netlist(path: Path) -> Netlist:
     """Parse a netlist TOML file into resolved instances and connections."""
     source = str(path)
-    data = read_toml(path)
-    _check_keys(source, "", data, NETLIST_KEYS)
+    data = _read_netlist_data(path, path.parent)
     instances = [_instance(source, name, raw) for name, raw in data.get("components", {}).items()]
     connections: list[tuple[str, ...]] = []
+    signals: list[tuple[str, str]] = []
     exposed: dict[str, str] = {}
-    for block, table in data.get("blocks", {}).items():
-        _check_keys(source, f"blocks.{block}.", table, BLOCK_KEYS)
+    for block, raw_table in data.get("blocks", {}).items():
+        table = _block_table(source, path.parent, block, raw_table)
         for name, raw in table.get("components", {}).items():
             instances.append(_instance(source, f"{block}.{name}", raw))
         for group in _pairs(source, f"blocks.{block}.connections", table.get("connections", [])):
             connections.append(tuple(f"{block}.{ref}" for ref in group))
+        for a, b in _pairs(source, f"blocks.{block}.signals", table.get("signals", [])):
+            signals.append((f"{block}.{a}", f"{block}.{b}"))
         for port, ref in table.get("ports", {}).items():
             exposed[f"{block}.{port}"] = f"{block}.{ref}"
     for group in _pairs(source, "connections", data.get("connections", [])):
         connections.append(tuple(exposed.get(ref, ref) for ref in group))
-    signals = [(exposed.get(a, a), exposed.get(b, b))
-               for a, b in _pairs(source, "signals", data.get("signals", []))]
+    signals += [(exposed.get(a, a), exposed.get(b, b))
+                for a, b in _pairs(source, "signals", data.get("signals", []))]
     return Netlist(
         source=source,
         instances=tuple(instances),

@@ -11,7 +11,13 @@ from pathlib import Path
 from hemofmu.result import Result
 
 TIMESERIES_COLUMNS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_vs", "P_ap",
-                      "P_vp", "Q_ao", "Q_mi", "Q_tr", "Q_pu", "V_total")
+                      "P_vp", "Q_ao", "Q_mi", "Q_tr", "Q_pu", "V_total",
+                      # coronary circulation (when the model has it)
+                      "P_lca", "P_lcx", "P_lad", "P_ven", "Q_art", "Q_lcx1", "Q_lad1", "Q_lcx2",
+                      "Q_lad2", "Q_ven", "Q_ex", "V_lcx", "V_lad", "V_ven",
+                      # assist device (when the model has one)
+                      "P_pn", "P_in", "P_out", "Q_in", "Q_out", "V_vad", "fill_vad",
+                      "full_fill_vad", "full_empty_vad")
 
 
 def timeseries_columns(result: Result, extra: tuple[str, ...] = ()) -> list[str]:

@@ -75,11 +75,23 @@ def load_parameter_file(path: Path) -> dict[str, Entry]:
     return flatten_entries(data["values"], str(path))
 
 
+def split_prefix(path: Path) -> tuple[Path, str]:
+    """`models/parameters/POLVAD@LVAD.toml` -> (`.../POLVAD.toml`, "LVAD."): a parameter set
+    written for one block template, applied to the block instance named after the @."""
+    stem, _, prefix = path.stem.partition("@")
+    return path.with_name(f"{stem}.toml"), f"{prefix}." if prefix else ""
+
+
 def load_parameter_files(paths: tuple[Path, ...]) -> dict[str, Entry]:
-    """Merge several parameter files; a name given in two of them is an error."""
+    """Merge several parameter files; a name given in two of them is an error.
+
+    A name `SET@BLOCK` reads SET.toml with every key prefixed by `BLOCK.`.
+    """
     entries: dict[str, Entry] = {}
-    for path in paths:
-        for name, entry in load_parameter_file(path).items():
+    for given in paths:
+        path, prefix = split_prefix(given)
+        for key, entry in load_parameter_file(path).items():
+            name = prefix + key
             if name in entries:
                 raise InputError(str(path), name, f"also set in {entries[name].origin}")
             entries[name] = entry
@@ -92,6 +104,9 @@ def check_entry(name: str, entry: Entry, spec: ParameterSpec) -> None:
         raise InputError(entry.origin, name, f"unit {entry.unit!r}, expected {spec.unit!r}")
     if spec.positive and entry.value <= 0.0:
         raise InputError(entry.origin, name, f"{spec.description} must be > 0, got {entry.value}")
+    if entry.value > spec.maximum:
+        raise InputError(entry.origin, name, f"{spec.description} must be <= {spec.maximum}, "
+                         f"got {entry.value}")
 
 
 def resolve_values(entries: dict[str, Entry], specs: dict[str, ParameterSpec],

@@ -21,6 +21,7 @@ class Result:
     periodic_change: float
     events_located: int = 0
     parameter_events: list[tuple[float, str, float]] = field(default_factory=list)
+    common_period_beats: int = 1  # beats after which heart and asynchronous pumps repeat
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:

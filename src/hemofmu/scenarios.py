@@ -97,7 +97,8 @@ def load_scenario(name: str, root: Path | None = None, folder: str = SCENARIOS,
     if parameters is None:
         raise InputError(str(path), "parameters", "missing base parameter set")
     parameters = [parameters] if isinstance(parameters, str) else parameters
-    if not parameters or not all(isinstance(name, str) for name in parameters):
+    if (not isinstance(parameters, list) or not parameters
+            or not all(isinstance(name, str) for name in parameters)):
         raise InputError(str(path), "parameters", "expected a parameter-set name or a list")
     return Scenario(
         name=name,

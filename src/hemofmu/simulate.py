@@ -17,11 +17,17 @@ import numpy as np
 
 from hemofmu.dae import Dae
 from hemofmu.model import Model
+from hemofmu.periodic import (
+    HEART_RATE,
+    MAX_COMMON_BEATS,
+    PeriodicMonitor,
+    common_period_beats,
+    moving_states,
+)
 from hemofmu.result import Result
 from hemofmu.scenarios import Event
 
 PHASE_STATE = "pacemaker.phase"
-HEART_RATE = "HR"
 
 
 @dataclass(frozen=True)
@@ -100,7 +106,7 @@ class ReferenceSolver:
             if not wrong.any():
                 return m, z
             m[np.argmax(wrong)] = 1.0 - m[np.argmax(wrong)]
-        raise SimulationError(f"no consistent valve modes at t = {t:.6f} s")
+        raise SimulationError(f"no consistent valve/flow-direction modes at t = {t:.6f} s")
 
     def advance(self, t0: float, h: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
                 p: np.ndarray, m: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
@@ -170,14 +176,29 @@ def _locate(solver: ReferenceSolver, s: State, h: float, tol: float) -> State:
     return State(s.t + b, xb, zb, s.u, s.p, s.m)
 
 
+def _advance_robustly(solver: ReferenceSolver, s: State, span: float,
+                      dt: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """advance() over `span`, retried over a quarter of it (down to one output point) when
+    IDAS gives up on the long stretch; returns the points and the span actually covered."""
+    while True:
+        n = max(1, round(span / dt))
+        try:
+            xs, zs = solver.advance(s.t, span, s.x, s.z, s.u, s.p, s.m, n)
+            return xs, zs, span
+        except SimulationError:
+            if n == 1 and span < 1e-6:
+                raise
+            span = span / 4 if n > 1 else span / 2
+
+
 def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol: float,
                  trace: Trace) -> tuple[State, int]:
     """Integrate to t_end, locating and applying every mode switch; returns (state, #events)."""
     located = 0
     while t_end - s.t > 1e-12:
         span = t_end - s.t
-        n = max(1, round(span / dt))
-        xs, zs = solver.advance(s.t, span, s.x, s.z, s.u, s.p, s.m, n)
+        xs, zs, span = _advance_robustly(solver, s, span, dt)
+        n = xs.shape[1]
         times = s.t + span * np.arange(1, n + 1) / n
         crossed = None
         for k in range(n):
@@ -216,7 +237,8 @@ def _to_result(dae: Dae, trace: Trace, beats: list[float], periodic: bool, chang
     signals.update({name: columns[2][i] for i, name in enumerate(dae.z_names)})
     signals.update({name: columns[5][i] for i, name in enumerate(dae.m_names)})
     units = {name: dae.units.get(name, "") for name in signals}
-    return Result(np.array(trace.t), signals, units, beats, periodic, change, located, applied)
+    return Result(np.array(trace.t), signals, units, beats, periodic, change, located, applied,
+                  common_period_beats(dae, trace.p[-1]) or MAX_COMMON_BEATS)
 
 
 def simulate(model: Model, experiment: Experiment,
@@ -233,9 +255,10 @@ def simulate(model: Model, experiment: Experiment,
     trace.add(s.t, s.x, s.z, s.p, s.m)
     pending = sorted(model.events + experiment.events, key=lambda e: e.time)
     last_event = pending[-1].time if pending else 0.0
-    moving = [i for i, name in enumerate(dae.x_names) if name != PHASE_STATE]
-    beats, beat_states = [0.0], [x0[moving]]
-    periodic, change, located, applied = False, float("inf"), 0, []
+    moving = moving_states(dae)
+    monitor = PeriodicMonitor(common_period_beats(dae, p), experiment.periodic_tolerance,
+                              experiment.min_beats, last_event, [x0[moving]])
+    beats, periodic, located, applied = [0.0], False, 0, []
     while experiment.duration - s.t > 1e-9:
         beat_end = _beat_end(dae, s)
         next_event = pending[0].time if pending else np.inf
@@ -255,11 +278,9 @@ def simulate(model: Model, experiment: Experiment,
             if progress is not None:
                 progress(s.t)
             beats.append(s.t)
-            beat_states.append(s.x[moving])
-            change = float(np.max(np.abs(beat_states[-1] - beat_states[-2])))
-            settled = change < experiment.periodic_tolerance and s.t >= last_event
-            if settled and len(beats) > experiment.min_beats:
+            monitor.period = common_period_beats(dae, s.p)
+            if monitor.settled(s.t, s.x[moving]):
                 periodic = True
                 if experiment.until_periodic:
                     break
-    return _to_result(dae, trace, beats, periodic, change, located, applied)
+    return _to_result(dae, trace, beats, periodic, monitor.change, located, applied)

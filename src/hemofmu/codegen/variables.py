@@ -24,7 +24,6 @@ SOLVER_STATISTICS = (
     ("solver.factorizations", "stage-Jacobian LU factorisations since initialization"),
     ("solver.mode_switches", "valve and flow-direction mode switches since initialization"),
 )
-HEART_RATE_MAX = 300.0
 
 
 @dataclass(frozen=True)
@@ -65,7 +64,7 @@ def variable_table(dae: Dae, values: np.ndarray,
         add(name=label, kind="parameter", causality="parameter",
             variability="tunable" if spec.tunable else "fixed", unit=spec.unit,
             description=spec.description, start=float(value), positive=spec.positive,
-            maximum=HEART_RATE_MAX if label == "HR" else math.inf)
+            maximum=spec.maximum)
     for name, unit, start, description in SOLVER_SETTINGS:
         add(name=name, kind="solver", causality="parameter", variability="fixed", unit=unit,
             description=description, start=start, positive=True)

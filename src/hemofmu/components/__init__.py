@@ -3,11 +3,20 @@
 from hemofmu.components.base import Component
 from hemofmu.components.coronary import CoronaryCirculation
 from hemofmu.components.heart import Pacemaker, Ventricle
+from hemofmu.components.vad import (
+    CannulaValve,
+    ElastanceChamber,
+    PneumaticChamber,
+    PneumaticDriver,
+    StoppedCannulaValve,
+    SynchronizedDriver,
+)
 from hemofmu.components.valves import Valve
 from hemofmu.components.vessels import Atrium, Compliance, Inertance, PressureSource, Resistor
 
 REGISTRY: dict[str, type[Component]] = {
     cls.__name__: cls
     for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
-                PressureSource, CoronaryCirculation)
+                PressureSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
+                PneumaticChamber, ElastanceChamber, CannulaValve, StoppedCannulaValve)
 }

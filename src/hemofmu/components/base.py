@@ -10,6 +10,7 @@ into the component.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -25,6 +26,7 @@ class ParameterSpec:
     description: str
     positive: bool = True
     tunable: bool = True
+    maximum: float = math.inf
 
 
 @dataclass(frozen=True)

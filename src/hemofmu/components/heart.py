@@ -28,7 +28,7 @@ class Pacemaker(Component):
     """
 
     parameters = (
-        ParameterSpec("HR", "1/min", "heart rate"),
+        ParameterSpec("HR", "1/min", "heart rate", maximum=300.0),
         ParameterSpec("Tsys0", "s", "systole duration at zero rate"),
         ParameterSpec("ksys", "s^2", "systole shortening with rate", positive=False),
     )

@@ -1,0 +1,227 @@
+"""The POLVAD assist device: its pneumatic driver, the blood chamber (two formulations) and
+the cannula-valve units.
+
+    driver ──P_d──▶ chamber ◀── inflow cannula + valve ◀── inlet (LA or LV apex, RA)
+                       │
+                       └──▶ outflow cannula + valve ──▶ outlet (aorta, pulmonary artery)
+
+Driver (POLPDU-402): the set pressure alternates between P_max (pump systole, the fraction
+SYS of each pump beat) and P_min; the delivered pressure follows with a first-order lag:
+    dP_d/dt = (P_set - P_d) / tau.
+The systole/diastole switch is a mode; its guard cos(2 pi (phi - SYS/2)) - cos(pi SYS) is
+positive exactly while the pump phase phi (beats) is in [0, SYS) mod 1, and smooth.
+
+Method 2 (default), first-principles pneumatic chamber (PARAMETERS.md s.5):
+    Q_air = (P_d - P_air) / R_dl                                  driveline
+    dP_air/dt = (P_atm + P_air)(Q_air + dV_b/dt) / V_air,          isothermal air chamber
+    V_air = V_max + V_dead - V_b
+    P_b = P_air + k_m [exp((V_b - V_max)/dV) - exp((V_min - V_b)/dV)]   membrane end stops
+    dV_b/dt = Q_in - Q_out
+Method 1 (paper, first approach), elastance chamber: P_b = E(t)(V_b - V0) with
+    E(t) = E_min + (E_max - E_min) a(t), a = (P_d - P_min)/(P_max - P_min) the driver's
+    normalised pressure; its parameters are fitted to method 2 (hemofmu.vad_fit).
+Cannula + tilting-disc valve (inertia element instead of an ideal diode):
+    open:   L dQ/dt = dP - R Q - B Q|Q|
+    closed: dQ/dt = -Q / TAU_CLOSE (the residual flow of the closing disc dies out)
+The valve closes when Q turns negative and opens when dP turns positive (hysteresis). With a
+stop, it also closes when the chamber reaches the end stop on its side (full fill for the
+inflow valve, full empty for the outflow valve) and stays closed until there is room again:
+the blood column stops with the membrane instead of hammering the stop.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import casadi as ca
+
+from hemofmu.components.base import Component, OnePort, ParameterSpec, Port, Scope
+
+P_ATM = 760.0  # mmHg, absolute pressure of the atmosphere
+TAU_CLOSE = 1e-3  # s, decay of the residual flow through a closed valve
+Q_EPS = 1e-6  # ml/s, reverse flow that closes an open valve
+FULL_MARGIN = 0.5  # ml, how close to an end stop counts as full fill / full empty
+
+DRIVER_PARAMETERS = (
+    ParameterSpec("P_max", "mmHg", "driver systolic pressure", positive=False),
+    ParameterSpec("P_min", "mmHg", "driver diastolic pressure", positive=False),
+    ParameterSpec("SYS", "1", "pump systole fraction of the pump beat", maximum=1.0),
+    ParameterSpec("tau", "s", "driver pressure time constant"),
+)
+
+
+def drive(c: Scope, p: dict[str, ca.SX], phase: ca.SX) -> None:
+    """The driver's pressure P_d (mmHg) from its phase (beats): mode, lag, signals, outputs."""
+    systole = c.mode("systole", "1 in pump systole")
+    c.guard(systole, ca.cos(2 * ca.pi * (phase - p["SYS"] / 2)) - ca.cos(ca.pi * p["SYS"]))
+    pressure = c.state("P_d", "mmHg", p["P_min"], "delivered driver pressure")
+    c.der(pressure, (ca.if_else(systole > 0.5, p["P_max"], p["P_min"]) - pressure) / p["tau"])
+    span = ca.fmax(p["P_max"] - p["P_min"], 1e-6)
+    c.signal_out("pressure", pressure)
+    c.signal_out("activation", (pressure - p["P_min"]) / span)
+    c.output("P_pn", pressure, "mmHg")
+    c.output("phase", phase, "1")
+
+
+class PneumaticDriver(Component):
+    """Asynchronous driver: its own rate BPM (1/min); see the module docstring.
+
+    | parameter | unit | meaning |
+    |---|---|---|
+    | P_max, P_min | mmHg | systolic / diastolic driving pressure |
+    | SYS | 1 | systole fraction of the pump beat (0-1) |
+    | BPM | 1/min | pump rate |
+    | tau | s | pressure rise time constant |
+    """
+
+    parameters = (*DRIVER_PARAMETERS, ParameterSpec("BPM", "1/min", "pump rate", maximum=300.0))
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        phase = c.state("phase", "1", 0.0, "pump phase in beats")
+        c.der(phase, p["BPM"] / 60.0)
+        drive(c, p, phase)
+
+
+class SynchronizedDriver(Component):
+    """Driver synchronised to the heart: pump phase = heart phase - delay (beats).
+
+    delay = 0 starts pump systole with the heart's (co-pulsation); 0.5 half a beat later
+    (counter-pulsation). Signal input `heart_phase` (the pacemaker's `phase`).
+    """
+
+    parameters = (*DRIVER_PARAMETERS,
+                  ParameterSpec("delay", "1", "pump delay in heart beats", positive=False))
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        drive(c, p, c.signal_in("heart_phase", "1") - p["delay"])
+
+
+def blood_chamber(c: Scope, start: float) -> tuple[ca.SX, ca.SX]:
+    """The blood side of a chamber: port `blood`, volume V (ml) with dV/dt = blood.q."""
+    port = c.port("blood")
+    volume = c.state("V", "ml", start, "blood chamber volume")
+    c.der(volume, port.q)
+    c.holds_blood(volume)
+    c.output("V", volume, "ml")
+    return port.p, volume
+
+
+class PneumaticChamber(Component):
+    """Method 2: air chamber, membrane with end stops and blood chamber (module docstring).
+
+    | parameter | unit | meaning |
+    |---|---|---|
+    | R_dl | mmHg*s/ml | driveline resistance |
+    | V_max, V_min | ml | blood volume at the full and empty membrane stops |
+    | V_dead | ml | air volume beyond the stroke (driveline, housing) |
+    | k_m | mmHg | end-stop stiffness scale |
+    | dV | ml | end-stop width |
+
+    Signal input `P_d`; signal outputs `fill_room` = V_max - V, `empty_room` = V - V_min.
+    """
+
+    parameters = (
+        ParameterSpec("R_dl", "mmHg*s/ml", "driveline resistance"),
+        ParameterSpec("V_max", "ml", "full-fill blood volume"),
+        ParameterSpec("V_min", "ml", "full-empty blood volume", positive=False),
+        ParameterSpec("V_dead", "ml", "air dead volume"),
+        ParameterSpec("k_m", "mmHg", "membrane stop stiffness"),
+        ParameterSpec("dV", "ml", "membrane stop width"),
+    )
+    options: ClassVar[dict[str, float]] = {"start_volume": 40.0}
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        pressure, volume = blood_chamber(c, c.options["start_volume"])
+        air = c.state("P_air", "mmHg", 0.0, "air chamber pressure (gauge)")
+        air_flow = (c.signal_in("P_d", "mmHg") - air) / p["R_dl"]
+        volume_rate = c.ports["blood"].q
+        air_volume = p["V_max"] + p["V_dead"] - volume
+        c.der(air, (P_ATM + air) * (air_flow + volume_rate) / air_volume)
+        stops = p["k_m"] * (ca.exp((volume - p["V_max"]) / p["dV"])
+                            - ca.exp((p["V_min"] - volume) / p["dV"]))
+        c.residual(pressure - (air + stops))
+        c.signal_out("fill_room", p["V_max"] - volume)
+        c.signal_out("empty_room", volume - p["V_min"])
+        c.output("fill_fraction", (volume - p["V_min"]) / (p["V_max"] - p["V_min"]), "1")
+        c.output("full_fill", ca.if_else(volume >= p["V_max"] - FULL_MARGIN, 1.0, 0.0), "1")
+        c.output("full_empty", ca.if_else(volume <= p["V_min"] + FULL_MARGIN, 1.0, 0.0), "1")
+        c.output("P_air", air, "mmHg")
+        c.output("P_b", pressure, "mmHg")
+
+
+class ElastanceChamber(Component):
+    """Method 1: the blood chamber as a time-varying elastance driven by the driver.
+
+    P_b = (E_min + (E_max - E_min) a)(V - V0), a the driver's `activation` signal.
+
+    | parameter | unit | meaning |
+    |---|---|---|
+    | E_max, E_min | mmHg/ml | elastance in pump systole / diastole |
+    | V0 | ml | unstressed volume |
+    """
+
+    parameters = (
+        ParameterSpec("E_max", "mmHg/ml", "systolic chamber elastance"),
+        ParameterSpec("E_min", "mmHg/ml", "diastolic chamber elastance", positive=False),
+        ParameterSpec("V0", "ml", "unstressed chamber volume", positive=False),
+    )
+    options: ClassVar[dict[str, float]] = {"start_volume": 40.0}
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        pressure, volume = blood_chamber(c, c.options["start_volume"])
+        activation = c.signal_in("activation", "1")
+        elastance = p["E_min"] + (p["E_max"] - p["E_min"]) * activation
+        c.residual(pressure - elastance * (volume - p["V0"]))
+        c.output("P_b", pressure, "mmHg")
+
+
+CANNULA_PARAMETERS = (
+    ParameterSpec("R", "mmHg*s/ml", "cannula and valve resistance"),
+    ParameterSpec("L", "mmHg*s^2/ml", "cannula inertance"),
+    ParameterSpec("B", "mmHg*s^2/ml^2", "quadratic (Bernoulli) loss", positive=False),
+)
+
+
+def cannula_valve(c: Scope, p: dict[str, ca.SX], ports: tuple[Port, Port],
+                  room: ca.SX | None) -> None:
+    """Inertial cannula + disc valve equations (module docstring); `room` None: no stop."""
+    inlet, outlet = ports
+    flow = c.state("q", "ml/s", 0.0, "cannula flow")
+    is_open = c.mode("open", "1 when the valve is open")
+    drop = inlet.p - outlet.p
+    accelerate = (drop - p["R"] * flow - p["B"] * flow * ca.fabs(flow)) / p["L"]
+    c.der(flow, ca.if_else(is_open > 0.5, accelerate, -flow / TAU_CLOSE))
+    opened, closed = flow + Q_EPS, drop
+    if room is not None:
+        opened, closed = ca.fmin(opened, room), ca.fmin(closed, room)
+    c.guard(is_open, ca.if_else(is_open > 0.5, opened, closed))
+    c.residual(inlet.q - flow)
+    c.output("q", flow, "ml/s")
+
+
+class CannulaValve(OnePort):
+    """Cannula + tilting-disc valve as an inertia element, no end stop (method 1).
+
+    | parameter | unit | meaning |
+    |---|---|---|
+    | R | mmHg*s/ml | resistance |
+    | L | mmHg*s^2/ml | inertance |
+    | B | mmHg*s^2/ml^2 | quadratic loss |
+    """
+
+    parameters = CANNULA_PARAMETERS
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        cannula_valve(c, p, self.two_ports(c), None)
+
+
+class StoppedCannulaValve(OnePort):
+    """Cannula + disc valve that also closes at the chamber's end stop (method 2).
+
+    Same parameters as `CannulaValve`; signal input `room` (ml) from the chamber.
+    """
+
+    parameters = CANNULA_PARAMETERS
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        cannula_valve(c, p, self.two_ports(c), c.signal_in("room", "ml"))

@@ -1,0 +1,61 @@
+"""Periodic steady state: when heart (and asynchronous pumps) repeat beat after beat.
+
+The state (all but the phases) at each heart-beat start is compared with the one a common
+period earlier: one beat for a heart alone or a synchronised pump, K beats when an
+asynchronous pump needs K heart beats to come back into phase with the heart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from fractions import Fraction
+from math import gcd
+
+import numpy as np
+
+from hemofmu.dae import Dae
+
+HEART_RATE = "HR"
+PUMP_RATE_SUFFIX = ".driver.BPM"  # asynchronous pump drivers (PneumaticDriver)
+MAX_COMMON_BEATS = 40
+
+
+def common_period_beats(dae: Dae, p: np.ndarray) -> int | None:
+    """Heart beats after which heart and asynchronous pumps are all back in phase.
+
+    1 without an asynchronous pump; None when that takes more than MAX_COMMON_BEATS beats
+    (the run is then quasi-periodic and cannot reach an exact periodic steady state).
+    """
+    heart = Fraction(round(p[dae.index("p", HEART_RATE)] * 100), 100)
+    beats = 1
+    for name in dae.p_names:
+        if name.endswith(PUMP_RATE_SUFFIX):
+            ratio = Fraction(round(p[dae.index("p", name)] * 100), 100) / heart
+            beats = beats * ratio.denominator // gcd(beats, ratio.denominator)
+    return beats if beats <= MAX_COMMON_BEATS else None
+
+
+def moving_states(dae: Dae) -> list[int]:
+    """Indices of the states compared beat to beat (the phases only grow)."""
+    return [k for k, name in enumerate(dae.x_names) if not name.endswith("phase")]
+
+
+@dataclass
+class PeriodicMonitor:
+    """Beat-start states of a run and the periodic-steady-state test on them."""
+
+    period: int | None
+    tolerance: float
+    min_beats: int
+    last_event: float
+    states: list[np.ndarray] = field(default_factory=list)
+    change: float = float("inf")
+
+    def settled(self, t: float, state: np.ndarray) -> bool:
+        """Record the state at a beat start (s); True once the run is periodic."""
+        self.states.append(state)
+        if self.period is None or len(self.states) <= self.period:
+            return False
+        self.change = float(np.max(np.abs(self.states[-1] - self.states[-1 - self.period])))
+        return (self.change < self.tolerance and t >= self.last_event
+                and len(self.states) > self.min_beats + self.period)
