@@ -21,7 +21,14 @@ from hemofmu.components.vad import (
     SynchronizedDriver,
 )
 from hemofmu.components.valves import Valve
-from hemofmu.components.vessels import Atrium, Compliance, Inertance, PressureSource, Resistor
+from hemofmu.components.vessels import (
+    Atrium,
+    Compliance,
+    FlowSource,
+    Inertance,
+    PressureSource,
+    Resistor,
+)
 
 
 def build(cls: type[Component], **options: float) -> tuple[Scope, dict[str, ca.SX]]:
@@ -53,7 +60,7 @@ def param_values(params: dict[str, ca.SX], **values: float) -> list[tuple[ca.SX,
 
 def test_registry_names_every_component_class() -> None:
     classes = (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
-               PressureSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
+               PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
                PneumaticChamber, ElastanceChamber, CannulaValve, StoppedCannulaValve)
     expected = {cls.__name__: cls for cls in classes}
     assert expected == REGISTRY

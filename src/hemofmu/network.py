@@ -160,8 +160,12 @@ def flatten(netlist: Netlist) -> Dae:
         y_names.append(symbol)
         y_exprs.append(named[path])
         units[symbol] = units[path]
+    state_names = {v.name for v in states}
     for s in scopes:
         for name, expr, _ in s.outputs:
+            if name in state_names:
+                raise InputError(netlist.source, name, "a component output has the name of a "
+                                 "state (states are recorded already)")
             y_names.append(name)
             y_exprs.append(expr)
     y_names.append("V_total")

@@ -12,11 +12,18 @@ from hemofmu.components.vad import (
     SynchronizedDriver,
 )
 from hemofmu.components.valves import Valve
-from hemofmu.components.vessels import Atrium, Compliance, Inertance, PressureSource, Resistor
+from hemofmu.components.vessels import (
+    Atrium,
+    Compliance,
+    FlowSource,
+    Inertance,
+    PressureSource,
+    Resistor,
+)
 
 REGISTRY: dict[str, type[Component]] = {
     cls.__name__: cls
     for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
-                PressureSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
+                PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
                 PneumaticChamber, ElastanceChamber, CannulaValve, StoppedCannulaValve)
 }

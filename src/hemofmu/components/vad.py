@@ -60,7 +60,7 @@ def drive(c: Scope, p: dict[str, ca.SX], phase: ca.SX) -> None:
     c.signal_out("pressure", pressure)
     c.signal_out("activation", (pressure - p["P_min"]) / span)
     c.output("P_pn", pressure, "mmHg")
-    c.output("phase", phase, "1")
+    c.signal_out("phase", phase)
 
 
 class PneumaticDriver(Component):
@@ -93,7 +93,9 @@ class SynchronizedDriver(Component):
                   ParameterSpec("delay", "1", "pump delay in heart beats", positive=False))
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
-        drive(c, p, c.signal_in("heart_phase", "1") - p["delay"])
+        phase = c.signal_in("heart_phase", "1") - p["delay"]
+        c.output("phase", phase, "1")
+        drive(c, p, phase)
 
 
 def blood_chamber(c: Scope, start: float) -> tuple[ca.SX, ca.SX]:
@@ -102,7 +104,6 @@ def blood_chamber(c: Scope, start: float) -> tuple[ca.SX, ca.SX]:
     volume = c.state("V", "ml", start, "blood chamber volume")
     c.der(volume, port.q)
     c.holds_blood(volume)
-    c.output("V", volume, "ml")
     return port.p, volume
 
 
@@ -145,7 +146,6 @@ class PneumaticChamber(Component):
         c.output("fill_fraction", (volume - p["V_min"]) / (p["V_max"] - p["V_min"]), "1")
         c.output("full_fill", ca.if_else(volume >= p["V_max"] - FULL_MARGIN, 1.0, 0.0), "1")
         c.output("full_empty", ca.if_else(volume <= p["V_min"] + FULL_MARGIN, 1.0, 0.0), "1")
-        c.output("P_air", air, "mmHg")
         c.output("P_b", pressure, "mmHg")
 
 
@@ -196,7 +196,6 @@ def cannula_valve(c: Scope, p: dict[str, ca.SX], ports: tuple[Port, Port],
         opened, closed = ca.fmin(opened, room), ca.fmin(closed, room)
     c.guard(is_open, ca.if_else(is_open > 0.5, opened, closed))
     c.residual(inlet.q - flow)
-    c.output("q", flow, "ml/s")
 
 
 class CannulaValve(OnePort):

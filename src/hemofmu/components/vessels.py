@@ -67,6 +67,21 @@ class PressureSource(Component):
         c.output("q", -port.q, "ml/s")
 
 
+class FlowSource(Component):
+    """A prescribed flow into a node: the port of an open-loop unit to a coupled device.
+
+        port ◀──( Q )
+
+    Equation: port.q = -flow, with `flow` (ml/s, delivered into the network; negative
+    draws from it) a signal input (a model input when left unconnected).
+    """
+
+    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
+        port = c.port("port")
+        c.residual(port.q + c.signal_in("flow", "ml/s"))
+        c.output("p", port.p, "mmHg")
+
+
 class Resistor(OnePort):
     """A linear (Poiseuille) resistance.
 

@@ -1,0 +1,107 @@
+"""Two-FMU co-simulation: the circulation with LVAD flow ports and the POLVAD unit.
+
+Each communication step (Jacobi, zero-order hold): the circulation's P_la and P_as go to
+the pump as P_in and P_out, the pump's Q_in and Q_out go back as the port flows; then both
+step. The monolithic closed-loop LVAD FMU, stepped on the same grid, is the reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hemofmu.fmu_simulate import FmuRunner, beats_from_phase
+from hemofmu.indices import summarize
+from hemofmu.result import Result
+from hemofmu.simulate import PHASE_STATE
+
+PUMP_SIGNALS = ("Q_in", "Q_out", "V_vad", "phi_vad", "fill_vad", "full_fill_vad",
+                "full_empty_vad", "P_pn")
+CIRCULATION_SIGNALS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_ap", "Q_ao",
+                       "Q_pu", "Q_art", "P_ven", "P_lcx", "P_lad", "Q_mi", "V_total",
+                       "CC.Q_capillary_to_vein", "SAC.arterial_line.q", PHASE_STATE)
+
+
+@dataclass(frozen=True)
+class Fmus:
+    """The three FMUs of the comparison."""
+
+    circulation: Path  # lhf_vad_ports unit
+    pump: Path  # polvad unit
+    monolithic: Path  # lvad scenario
+
+
+def to_result(times: list[float], rows: list[np.ndarray], names: tuple[str, ...],
+              common_period: int) -> Result:
+    """A Result from recorded rows, beats from the cardiac phase."""
+    data = np.array(rows)
+    signals = {name: data[:, k] for k, name in enumerate(names)}
+    t = np.array(times)
+    return Result(t, signals, {}, beats_from_phase(t, signals[PHASE_STATE]), False,
+                  float("nan"), 0, [], common_period)
+
+
+def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) -> Result:
+    """The two FMUs coupled every `step` seconds for `duration` seconds."""
+    circulation, pump = FmuRunner(fmus.circulation, "circulation"), FmuRunner(fmus.pump, "pump")
+    names = (*CIRCULATION_SIGNALS, *PUMP_SIGNALS)
+    times, rows = [], []
+    for k in range(round(duration / step) + 1):
+        p_la, p_as = circulation.get(["P_la", "P_as"])
+        pump.set("P_in", p_la)
+        pump.set("P_out", p_as)
+        q_in, q_out = pump.get(["Q_in", "Q_out"])
+        circulation.set("Q_vad_inlet", -q_in)
+        circulation.set("Q_vad_outlet", q_out)
+        times.append(circulation.time)
+        rows.append(np.concatenate([circulation.get(list(CIRCULATION_SIGNALS)),
+                                    pump.get(list(PUMP_SIGNALS))]))
+        if k < round(duration / step):
+            circulation.step_to((k + 1) * step)
+            pump.step_to((k + 1) * step)
+    circulation.close()
+    pump.close()
+    result = to_result(times, rows, names, common_period)
+    result.signals["V_total"] = result["V_total"] + result["V_vad"]
+    return result
+
+
+def run_monolithic(fmus: Fmus, duration: float, step: float, common_period: int) -> Result:
+    """The closed-loop LVAD FMU stepped on the same grid."""
+    runner = FmuRunner(fmus.monolithic, "monolithic")
+    names = (*CIRCULATION_SIGNALS, *PUMP_SIGNALS)
+    times, rows = [0.0], [runner.get(list(names))]
+    for k in range(1, round(duration / step) + 1):
+        runner.step_to(k * step)
+        times.append(runner.time)
+        rows.append(runner.get(list(names)))
+    runner.close()
+    return to_result(times, rows, names, common_period)
+
+
+COMPARED = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg", "lv_edv_ml",
+            "vad_flow_l_min", "vad_stroke_volume_ml", "total_systemic_flow_l_min",
+            "coronary_flow_ml_min")
+
+
+def compare(fmus: Fmus, duration: float, steps: tuple[float, ...],
+            common_period: int) -> dict[str, dict]:
+    """Indices of coupled runs at each communication step against the monolithic FMU."""
+    reference = run_monolithic(fmus, duration, 1e-3, common_period)
+    ref_summary = summarize(reference)
+    report: dict[str, dict] = {"monolithic": {k: ref_summary[k] for k in COMPARED}}
+    window = reference.t >= duration - 12.0
+    for step in steps:
+        coupled = run_coupled(fmus, duration, step, common_period)
+        summary = summarize(coupled)
+        p_as = np.interp(reference.t[window], coupled.t, coupled["P_as"])
+        report[f"coupled_{step * 1000:g}ms"] = {
+            **{k: summary[k] for k in COMPARED},
+            "max_relative_index_difference": max(
+                abs(summary[k] - ref_summary[k]) / abs(ref_summary[k]) for k in COMPARED),
+            "max_P_as_difference_mmhg": float(np.max(np.abs(p_as - reference["P_as"][window]))),
+            "blood_volume_drift_ml": float(coupled["V_total"][-1] - coupled["V_total"][0]),
+        }
+    return report
