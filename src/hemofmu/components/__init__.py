@@ -24,6 +24,7 @@ from hemofmu.components.vessels import (
 REGISTRY: dict[str, type[Component]] = {
     cls.__name__: cls
     for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
-                PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
-                PneumaticChamber, ElastanceChamber, CannulaValve, StoppedCannulaValve)
+                PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver,
+                SynchronizedDriver, PneumaticChamber, ElastanceChamber, CannulaValve,
+                StoppedCannulaValve)
 }
