@@ -75,3 +75,26 @@ def plot_fig2(results: dict[str, Result], path: Path, beats: int = 3) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_pump(result: Result, path: Path, title: str, seconds: float = 3.0) -> None:
+    """The paper's Fig. 8 kind: pump output and input flow, chamber volume and driver pressure."""
+    end = result.t[-1]
+    mask = result.t >= end - seconds
+    t = result.t[mask] - (end - seconds)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    axes[0].plot(t, result["Q_out"][mask], label="Q_out")
+    axes[0].plot(t, result["Q_in"][mask], label="Q_in", alpha=0.8)
+    axes[1].plot(t, result["V_vad"][mask], color="tab:green", label="V_vad")
+    axes[2].plot(t, result["P_pn"][mask], color="tab:red", label="P_pn")
+    axes[0].set_ylabel("pump flow, ml/s")
+    axes[1].set_ylabel("chamber volume, ml")
+    axes[2].set_ylabel("driver pressure, mmHg")
+    axes[2].set_xlabel("time in window, s")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from hemofmu.fig5 import fig5
 from hemofmu.outputs import write_outputs
-from hemofmu.plots import plot_fig2, plot_pv_loops
+from hemofmu.plots import plot_fig2, plot_pump, plot_pv_loops
 from hemofmu.runner import Run, run_scenario, write_run
 from hemofmu.scenarios import scenario_names
 
@@ -16,7 +16,10 @@ REPORT_KEYS = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic
                "rv_ejection_fraction", "lv_edv_ml", "lv_peak_pressure_mmhg",
                "coronary_flow_ml_min", "coronary_diastolic_fraction",
                "coronary_venous_mean_mmhg", "coronary_venous_max_mmhg",
-               "capillary_to_vein_min_ml_s", "blood_volume_drift_ml",
+               "capillary_to_vein_min_ml_s", "vad_flow_l_min", "vad_stroke_volume_ml",
+               "vad_fill_fraction", "vad_full_fill_beat_fraction",
+               "vad_full_empty_beat_fraction", "total_systemic_flow_l_min",
+               "blood_volume_drift_ml",
                "periodic_steady_state", "beats_simulated")
 FIG2_SCENARIOS = ("normal", "lhf", "lvad")
 
@@ -55,7 +58,7 @@ def build_report(out: Path) -> Path:
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the reference solver (CasADi IDAS, valve switches "
-        "located as events) to periodic steady state; indices averaged over the last 5 beats.",
+        "located as events) to periodic steady state; indices averaged over the last 5 beats, or over one common period of heart and pump when an asynchronous pump runs.",
         "", index_table(runs), "",
         "![Fig. 2: P_la and P_as](fig2_pressures.png)", "",
         "## Coronary circulation (paper Fig. 5)", "",
@@ -65,10 +68,19 @@ def build_report(out: Path) -> Path:
         fig5_markdown(fig5_table), "",
         "![Fig. 5: capillary-to-vein flow](fig5_coronary.png)", "",
         "![PV loops](pv_loops.png)", "",
+        "## Assist device", "",
+        "POLVAD (method 2) in `lvad`: pump waveforms like the paper's Fig. 8, and the LV "
+        "unloaded (PV loop of `lhf` and `lvad`).", "",
+        "![Fig. 8: pump flows](fig8_pump.png)", "",
+        "![LV unloading](pv_unloading.png)", "",
     ])
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
         "pv_loops.png": lambda p: plot_pv_loops({n: r.result for n, r in runs.items()}, p),
+        "fig8_pump.png": lambda p: plot_pump(runs["lvad"].result, p,
+                                             "POLVAD in lvad: output and input flow (Fig. 8)"),
+        "pv_unloading.png": lambda p: plot_pv_loops(
+            {n: runs[n].result for n in ("lhf", "lvad", "lvad_counter") if n in runs}, p),
         "report.md": lambda p: p.write_text(text),
     })
     return out / "report.md"

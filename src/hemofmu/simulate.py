@@ -77,7 +77,7 @@ class ReferenceSolver:
             self._integrators[points] = ca.integrator(
                 f"idas{points}", "idas", self._scaled, 0.0, grid,
                 {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 100000,
-                 "calc_ic": False, "step0": 1e-6})
+                 "calc_ic": False, "step0": 1e-6, "disable_internal_warnings": True})
         return self._integrators[points]
 
     def consistent_z(self, t: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
