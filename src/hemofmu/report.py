@@ -58,7 +58,8 @@ def build_report(out: Path) -> Path:
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the reference solver (CasADi IDAS, valve switches "
-        "located as events) to periodic steady state; indices averaged over the last 5 beats, or over one common period of heart and pump when an asynchronous pump runs.",
+        "located as events) to periodic steady state; indices averaged over the last 5 beats, "
+        "or over one common period of heart and pump when an asynchronous pump runs.",
         "", index_table(runs), "",
         "![Fig. 2: P_la and P_as](fig2_pressures.png)", "",
         "## Coronary circulation (paper Fig. 5)", "",
