@@ -65,6 +65,24 @@ def cmd_build_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fit_vad(args: argparse.Namespace) -> int:
+    """Fit method 1 to method 2 with IPOPT; write the report, optionally the parameter file."""
+    import json
+
+    from hemofmu.outputs import json_writer, write_outputs
+    from hemofmu.scenarios import models_root
+    from hemofmu.vad_fit import ELASTANCE_FILE, fit_and_validate, parameter_file_text, plot_fit
+
+    report = fit_and_validate()
+    out = Path(args.out)
+    write_outputs(out, {"vad_fit.json": json_writer(report),
+                        "vad_fit.png": lambda p: plot_fit(report, p)})
+    if args.write:
+        (models_root() / "parameters" / ELASTANCE_FILE).write_text(parameter_file_text(report))
+    print(json.dumps({k: v for k, v in report.items() if k != "beat"}, indent=2))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Simulate every scenario and write the report under the output folder."""
     from hemofmu.report import build_report
@@ -92,6 +110,11 @@ def parser() -> argparse.ArgumentParser:
     fmu.add_argument("--out", required=True, help="the .fmu file to write")
     fmu.add_argument("--fmi-type", default="both", choices=("cs", "me", "both"))
     fmu.set_defaults(func=cmd_build_fmu)
+    fitting = sub.add_parser("fit-vad", help="fit the method-1 POLVAD to method 2 (IPOPT)")
+    fitting.add_argument("--out", default="out/vad_fit")
+    fitting.add_argument("--write", action="store_true",
+                         help="store the fitted values in models/parameters/")
+    fitting.set_defaults(func=cmd_fit_vad)
     demo = sub.add_parser("demo", help="simulate every scenario and write a report")
     demo.add_argument("--out", default="out")
     demo.set_defaults(func=cmd_demo)

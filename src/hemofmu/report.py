@@ -9,6 +9,7 @@ from hemofmu.outputs import write_outputs
 from hemofmu.plots import plot_fig2, plot_pump, plot_pv_loops
 from hemofmu.runner import Run, run_scenario, write_run
 from hemofmu.scenarios import scenario_names
+from hemofmu.vad_fit import fit_and_validate, plot_fit
 
 REPORT_KEYS = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic_mmhg",
                "aortic_mean_mmhg", "la_mean_mmhg", "ra_mean_mmhg", "pa_systolic_mmhg",
@@ -55,6 +56,7 @@ def build_report(out: Path) -> Path:
         write_run(out / name, run)
     fig2 = {name: runs[name].result for name in FIG2_SCENARIOS if name in runs}
     fig5_table = fig5(runs["normal"].result, out)
+    fit = fit_and_validate()
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the reference solver (CasADi IDAS, valve switches "
@@ -74,6 +76,12 @@ def build_report(out: Path) -> Path:
         "unloaded (PV loop of `lhf` and `lvad`).", "",
         "![Fig. 8: pump flows](fig8_pump.png)", "",
         "![LV unloading](pv_unloading.png)", "",
+        "Method 1 (elastance chamber) fitted to method 2 with IPOPT "
+        f"({fit['ipopt_status']}): Q_out RMS {fit['fit_rms_ml_s']:.1f} ml/s with the valve "
+        f"timing held, {fit['validation_rms_ml_s']:.1f} ml/s when it switches on its own "
+        f"(initial guess {fit['initial_guess_rms_ml_s']:.1f}); stroke volume "
+        f"{fit['method1_stroke_volume_ml']:.1f} ml against {fit['target_stroke_volume_ml']:.1f}.",
+        "", "![Method-1 fit](vad_fit.png)", "",
     ])
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
@@ -82,6 +90,7 @@ def build_report(out: Path) -> Path:
                                              "POLVAD in lvad: output and input flow (Fig. 8)"),
         "pv_unloading.png": lambda p: plot_pv_loops(
             {n: runs[n].result for n in ("lhf", "lvad", "lvad_counter") if n in runs}, p),
+        "vad_fit.png": lambda p: plot_fit(fit, p),
         "report.md": lambda p: p.write_text(text),
     })
     return out / "report.md"

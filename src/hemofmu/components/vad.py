@@ -17,9 +17,12 @@ Method 2 (default), first-principles pneumatic chamber (PARAMETERS.md s.5):
     V_air = V_max + V_dead - V_b
     P_b = P_air + k_m [exp((V_b - V_max)/dV) - exp((V_min - V_b)/dV)]   membrane end stops
     dV_b/dt = Q_in - Q_out
-Method 1 (paper, first approach), elastance chamber: P_b = E(t)(V_b - V0) with
-    E(t) = E_min + (E_max - E_min) a(t), a = (P_d - P_min)/(P_max - P_min) the driver's
-    normalised pressure; its parameters are fitted to method 2 (hemofmu.vad_fit).
+Method 1 (paper, first approach: "modify the shape of the elastance function"), elastance
+chamber driven by the driver's normalised pressure a = (P_d - P_min)/(P_max - P_min):
+    P_b = (E_min + (E_max - E_min) a)(V_b - V0) + P_act a + P_pas (1 - a)
+    (a plain elastance cannot produce the chamber's near-constant ejection pressure nor its
+    diastolic vacuum; the two pressure terms carry them). Its parameters are fitted to
+    method 2 (hemofmu.vad_fit).
 Cannula + tilting-disc valve (inertia element instead of an ideal diode):
     open:   L dQ/dt = dP - R Q - B Q|Q|
     closed: dQ/dt = -Q / TAU_CLOSE (the residual flow of the closing disc dies out)
@@ -152,18 +155,22 @@ class PneumaticChamber(Component):
 class ElastanceChamber(Component):
     """Method 1: the blood chamber as a time-varying elastance driven by the driver.
 
-    P_b = (E_min + (E_max - E_min) a)(V - V0), a the driver's `activation` signal.
+    P_b = (E_min + (E_max - E_min) a)(V - V0) + P_act a + P_pas (1 - a), a the driver's
+    `activation` signal (its normalised pressure, 0-1).
 
     | parameter | unit | meaning |
     |---|---|---|
     | E_max, E_min | mmHg/ml | elastance in pump systole / diastole |
     | V0 | ml | unstressed volume |
+    | P_act, P_pas | mmHg | pressure of the active (systolic) / passive (diastolic) drive |
     """
 
     parameters = (
-        ParameterSpec("E_max", "mmHg/ml", "systolic chamber elastance"),
+        ParameterSpec("E_max", "mmHg/ml", "systolic chamber elastance", positive=False),
         ParameterSpec("E_min", "mmHg/ml", "diastolic chamber elastance", positive=False),
         ParameterSpec("V0", "ml", "unstressed chamber volume", positive=False),
+        ParameterSpec("P_act", "mmHg", "active drive pressure", positive=False),
+        ParameterSpec("P_pas", "mmHg", "passive drive pressure", positive=False),
     )
     options: ClassVar[dict[str, float]] = {"start_volume": 40.0}
 
@@ -171,7 +178,8 @@ class ElastanceChamber(Component):
         pressure, volume = blood_chamber(c, c.options["start_volume"])
         activation = c.signal_in("activation", "1")
         elastance = p["E_min"] + (p["E_max"] - p["E_min"]) * activation
-        c.residual(pressure - elastance * (volume - p["V0"]))
+        drive = p["P_act"] * activation + p["P_pas"] * (1.0 - activation)
+        c.residual(pressure - (elastance * (volume - p["V0"]) + drive))
         c.output("P_b", pressure, "mmHg")
 
 

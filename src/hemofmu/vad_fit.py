@@ -1,0 +1,196 @@
+"""Fitting the method-1 (elastance) POLVAD to the method-2 (pneumatic) pump's output flow.
+
+As the paper fits its first model with its optimiser, the chamber parameters of method 1
+(E_max, E_min, V0, P_act, P_pas) are identified here with CasADi's IPOPT:
+
+1. Target: the method-2 unit FMU on a mock loop (constant inflow and outflow pressures)
+   to periodic steady state; its last complete pump beat of Q_out, and the beat's mode
+   schedule (driver systole from the phase, each valve open while its flow is nonzero).
+2. Output-error NLP: method 1's ODE integrated by CVODES over the beat with the modes held
+   to that schedule, the start state free but periodic (x(T) = x(0)); least squares on
+   Q_out at the sample points; exact gradients from CVODES sensitivities.
+3. Validation: method 1 with the fitted values run through its own FMU, where its valves
+   switch on their own guards, against the same target.
+"""
+
+from __future__ import annotations
+
+import itertools
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.dae import Dae
+from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.model import load_model
+from hemofmu.scenarios import UNITS
+
+MOCK_LOOP = {"P_in": 15.0, "P_out": 80.0}  # mmHg: left atrium and aorta of the mock loop
+FITTED = ("VAD.chamber.E_max", "VAD.chamber.E_min", "VAD.chamber.V0", "VAD.chamber.P_act",
+          "VAD.chamber.P_pas")
+BOUNDS = ((0.0, 50.0), (0.0, 5.0), (-20.0, 60.0), (0.0, 300.0), (-100.0, 50.0))
+SETTLE = 12.0  # s on the mock loop before the beat that is fitted
+SAMPLE = 1e-3  # s
+OPEN_FLOW = 1e-3  # ml/s: a valve whose |flow| exceeds this is open
+
+
+@dataclass(frozen=True)
+class Beat:
+    """One pump beat: times from its start (s), outflow (ml/s), modes per sample, start phase."""
+
+    t: np.ndarray
+    q_out: np.ndarray
+    modes: np.ndarray  # samples x (systole, inflow open, outflow open)
+    phase0: float
+
+
+def run_unit(unit: str, values: dict[str, float], seconds: float) -> dict[str, np.ndarray]:
+    """A pump unit's FMU on the mock loop: t, Q_in, Q_out, phi_vad per SAMPLE."""
+    model = load_model(unit, folder=UNITS).with_values(values)
+    with tempfile.TemporaryDirectory(prefix="hemofmu-fit-") as scratch:
+        fmu = build_fmu(scenario_spec(model, "cs"), Path(scratch) / f"{unit}.fmu")
+        runner = FmuRunner(fmu, start_values=MOCK_LOOP)
+        rows = [[0.0, *runner.get(["Q_in", "Q_out", "phi_vad"])]]
+        for k in range(1, round(seconds / SAMPLE) + 1):
+            runner.step_to(k * SAMPLE)
+            rows.append([runner.time, *runner.get(["Q_in", "Q_out", "phi_vad"])])
+        runner.close()
+    data = np.array(rows)
+    return {"t": data[:, 0], "Q_in": data[:, 1], "Q_out": data[:, 2], "phi_vad": data[:, 3]}
+
+
+def last_beat(run: dict[str, np.ndarray], systole_fraction: float) -> Beat:
+    """The last complete pump beat of a run and its mode schedule."""
+    whole = np.floor(run["phi_vad"] + 1e-9)
+    starts = np.flatnonzero(np.diff(whole) > 0) + 1
+    a, b = starts[-2], starts[-1]
+    phase = run["phi_vad"][a:b + 1]
+    modes = np.column_stack([(phase - np.floor(phase[0] + 1e-9)) < systole_fraction,
+                             np.abs(run["Q_in"][a:b + 1]) > OPEN_FLOW,
+                             np.abs(run["Q_out"][a:b + 1]) > OPEN_FLOW]).astype(float)
+    return Beat(run["t"][a:b + 1] - run["t"][a], run["Q_out"][a:b + 1], modes, float(phase[0]))
+
+
+def segments(beat: Beat) -> list[tuple[int, int]]:
+    """Sample index ranges [i, j] over which the mode schedule is constant."""
+    change = np.flatnonzero(np.any(np.diff(beat.modes, axis=0) != 0, axis=1)) + 1
+    bounds = [0, *change.tolist(), len(beat.t) - 1]
+    return [(i, j) for i, j in itertools.pairwise(bounds) if j > i]
+
+
+def scaled_integrator(dae: Dae, points: int) -> ca.Function:
+    """CVODES over tau in [0, 1] mapped to [t0, t0 + h], `points` outputs."""
+    tau, t0, h = ca.SX.sym("tau"), ca.SX.sym("t0"), ca.SX.sym("h")
+    ode = ca.substitute(dae.ode, dae.t, t0 + tau * h) * h
+    problem = {"t": tau, "x": dae.x, "p": ca.vertcat(dae.p, dae.u, dae.m, t0, h), "ode": ode}
+    grid = list(np.linspace(0.0, 1.0, points + 1)[1:])
+    return ca.integrator(f"fit{points}", "cvodes", problem, 0.0, grid,
+                         {"abstol": 1e-9, "reltol": 1e-9})
+
+
+def fit(beat: Beat) -> tuple[dict[str, float], dict[str, float]]:
+    """IPOPT output-error fit of FITTED to the beat; (values, report)."""
+    model = load_model("polvad_elastance", folder=UNITS)
+    dae = model.dae
+    theta = ca.MX.sym("theta", len(FITTED))
+    p = ca.MX(ca.DM(model.parameters))
+    for k, name in enumerate(FITTED):
+        p[dae.index("p", name)] = theta[k]
+    u = ca.DM([MOCK_LOOP[name] for name in dae.u_names])
+    phase = dae.index("x", "VAD.driver.phase")
+    free = [k for k in range(dae.x.numel()) if k != phase]
+    start = ca.MX.sym("x0", len(free))
+    x = ca.MX.zeros(dae.x.numel())
+    x[free] = start
+    x[phase] = beat.phase0
+    q_out = dae.index("x", "VAD.outflow.q")
+    errors, integrators = [], {}
+    for i, j in segments(beat):
+        points = j - i
+        integrators.setdefault(points, scaled_integrator(dae, points))
+        out = integrators[points](x0=x, p=ca.vertcat(p, u, ca.DM(beat.modes[i + 1]),
+                                                    beat.t[i], beat.t[j] - beat.t[i]))
+        errors.append(out["xf"][q_out, :].T - ca.DM(beat.q_out[i + 1:j + 1]))
+        x = out["xf"][:, -1]
+    residual = ca.vertcat(*errors)
+    objective = ca.sumsqr(residual) / residual.numel()
+    periodic = x[free] - start
+    nlp = {"x": ca.vertcat(theta, start), "f": objective, "g": periodic}
+    solver = ca.nlpsol("fit", "ipopt", nlp, {
+        "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-8,
+        "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": 200})
+    guess = [float(model.parameters[dae.index("p", n)]) for n in FITTED]
+    lower = [b[0] for b in BOUNDS] + [-np.inf] * len(free)
+    upper = [b[1] for b in BOUNDS] + [np.inf] * len(free)
+    x0 = np.concatenate([guess, [40.0 if "V" in dae.x_names[k].split(".")[-1] else 0.0
+                                 for k in free]])
+    solution = solver(x0=x0, lbx=lower, ubx=upper, lbg=0.0, ubg=0.0)
+    found = np.asarray(solution["x"]).ravel()[:len(FITTED)]
+    values = {name: float(np.clip(v, lo, hi))  # IPOPT's interior slack, back onto the bounds
+              for name, v, (lo, hi) in zip(FITTED, found, BOUNDS, strict=True)}
+    stats = solver.stats()
+    return values, {"fit_rms_ml_s": float(np.sqrt(float(solution["f"]))),
+                    "ipopt_status": stats["return_status"],
+                    "ipopt_iterations": int(stats["iter_count"])}
+
+
+def fit_and_validate() -> dict:
+    """The whole identification: target, fit, validation with real switching."""
+    systole = float(load_model("polvad", folder=UNITS).value("SYS"))
+    target = last_beat(run_unit("polvad", {}, SETTLE), systole)
+    values, report = fit(target)
+    check = last_beat(run_unit("polvad_elastance", values, SETTLE), systole)
+    q_check = np.interp(target.t, check.t, check.q_out)
+    before = last_beat(run_unit("polvad_elastance", {}, SETTLE), systole)
+    q_before = np.interp(target.t, before.t, before.q_out)
+    return {
+        "fitted": {k.removeprefix("VAD.chamber."): v for k, v in values.items()},
+        **report,
+        "validation_rms_ml_s": float(np.sqrt(np.mean((q_check - target.q_out) ** 2))),
+        "initial_guess_rms_ml_s": float(np.sqrt(np.mean((q_before - target.q_out) ** 2))),
+        "target_stroke_volume_ml": float(np.trapezoid(target.q_out, target.t)),
+        "method1_stroke_volume_ml": float(np.trapezoid(check.q_out, check.t)),
+        "target_peak_q_out_ml_s": float(target.q_out.max()),
+        "mock_loop_mmhg": MOCK_LOOP,
+        "beat": {"t": target.t.tolist(), "q_out_method2": target.q_out.tolist(),
+                 "q_out_method1": q_check.tolist()},
+    }
+
+
+ELASTANCE_FILE = "POLVAD_elastance.toml"
+UNITS_OF = {"E_max": "mmHg/ml", "E_min": "mmHg/ml", "V0": "ml", "P_act": "mmHg", "P_pas": "mmHg"}
+
+
+def parameter_file_text(report: dict) -> str:
+    """models/parameters/POLVAD_elastance.toml holding the fitted values and their source."""
+    source = (f"fitted by hemofmu fit-vad (IPOPT) to method 2 on the mock loop "
+              f"{report['mock_loop_mmhg']['P_in']:g}/{report['mock_loop_mmhg']['P_out']:g} "
+              f"mmHg; Q_out RMS {report['validation_rms_ml_s']:.1f} ml/s")
+    lines = ["# The POLVAD's elastance chamber (method 1), \"POLVAD_elastance@LVAD\": values",
+             "# fitted to the method-2 pump's output flow by `hemofmu fit-vad --write`.",
+             'title = "POLVAD_elastance"', "", "[values.chamber]"]
+    lines += [f'{name} = {{ value = {value!r}, unit = "{UNITS_OF[name]}", source = "{source}" }}'
+              for name, value in report["fitted"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def plot_fit(report: dict, path: Path) -> None:
+    """Method 1 (fitted) against method 2: pump output flow over one pump beat."""
+    import matplotlib.pyplot as plt
+
+    beat = report["beat"]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(beat["t"], beat["q_out_method2"], label="method 2 (pneumatic, target)")
+    ax.plot(beat["t"], beat["q_out_method1"], "--", label="method 1 (elastance, fitted)")
+    ax.set_xlabel("time in pump beat, s")
+    ax.set_ylabel("Q_out, ml/s")
+    ax.set_title(f"Method-1 fit: Q_out RMS {report['validation_rms_ml_s']:.1f} ml/s")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
