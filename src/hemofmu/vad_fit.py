@@ -33,6 +33,7 @@ MOCK_LOOP = {"P_in": 15.0, "P_out": 80.0}  # mmHg: left atrium and aorta of the 
 FITTED = ("VAD.chamber.E_max", "VAD.chamber.E_min", "VAD.chamber.V0", "VAD.chamber.P_act",
           "VAD.chamber.P_pas")
 BOUNDS = ((0.0, 50.0), (0.0, 5.0), (-20.0, 60.0), (0.0, 300.0), (-100.0, 50.0))
+INITIAL_GUESS = (1.0, 0.05, 10.0, 150.0, -30.0)  # the fit's start, whatever the stored file holds
 SETTLE = 12.0  # s on the mock loop before the beat that is fitted
 SAMPLE = 1e-3  # s
 OPEN_FLOW = 1e-3  # ml/s: a valve whose |flow| exceeds this is open
@@ -123,7 +124,7 @@ def fit(beat: Beat) -> tuple[dict[str, float], dict[str, float]]:
     solver = ca.nlpsol("fit", "ipopt", nlp, {
         "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-8,
         "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": 200})
-    guess = [float(model.parameters[dae.index("p", n)]) for n in FITTED]
+    guess = list(INITIAL_GUESS)
     lower = [b[0] for b in BOUNDS] + [-np.inf] * len(free)
     upper = [b[1] for b in BOUNDS] + [np.inf] * len(free)
     x0 = np.concatenate([guess, [40.0 if "V" in dae.x_names[k].split(".")[-1] else 0.0
@@ -145,7 +146,8 @@ def fit_and_validate() -> dict:
     values, report = fit(target)
     check = last_beat(run_unit("polvad_elastance", values, SETTLE), systole)
     q_check = np.interp(target.t, check.t, check.q_out)
-    before = last_beat(run_unit("polvad_elastance", {}, SETTLE), systole)
+    before = last_beat(run_unit("polvad_elastance", dict(zip(FITTED, INITIAL_GUESS, strict=True)),
+                                SETTLE), systole)
     q_before = np.interp(target.t, before.t, before.q_out)
     return {
         "fitted": {k.removeprefix("VAD.chamber."): v for k, v in values.items()},
