@@ -25,6 +25,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from hemofmu.codegen.build import build_fmu, scenario_spec
 from hemofmu.model import load_model
+from hemofmu.plots import finish
 
 COMM_STEP = 0.01  # s
 SWITCH_TIME = 30.0  # s
@@ -88,12 +89,8 @@ def main() -> None:
     axes[0].set_ylabel("P_as, mmHg")
     axes[1].set_ylabel("P_la, mmHg")
     axes[1].set_xlabel("time, s")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper left")
     axes[0].set_title("One FMU state, two futures (fmi2GetFMUstate / fmi2SetFMUstate)")
-    fig.tight_layout()
-    fig.savefig(out / "branch_heart_failure.png", dpi=110)
+    finish(fig, axes, out / "branch_heart_failure.png", "upper left")
     summary = {branch: {"aortic_mean_mmhg": last_beats_mean(rows, 1),
                         "la_mean_mmhg": last_beats_mean(rows, 2),
                         "cardiac_output_l_min": last_beats_mean(rows, 3) * 0.06}

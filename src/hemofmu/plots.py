@@ -12,6 +12,16 @@ import matplotlib.pyplot as plt
 from hemofmu.result import Result
 
 
+def finish(fig: plt.Figure, axes: list, path: Path, legend_loc: str = "upper right") -> None:
+    """Grid and legend on every axis, tight layout, write the PNG (110 dpi), close."""
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc=legend_loc)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _last(result: Result, beats: int) -> tuple:
     a, b = result.last_beats(beats)
     mask = result.window(a, b)
@@ -32,13 +42,8 @@ def plot_waveforms(result: Result, path: Path, title: str, beats: int = 3) -> No
     axes[1].set_ylabel("right heart, mmHg")
     axes[2].set_ylabel("valve flow, ml/s")
     axes[2].set_xlabel("time in window, s")
-    for ax in axes:
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
     axes[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    finish(fig, axes, path)
 
 
 def plot_pv_loops(results: dict[str, Result], path: Path) -> None:
@@ -51,11 +56,7 @@ def plot_pv_loops(results: dict[str, Result], path: Path) -> None:
     for ax, side in zip(axes, ("left", "right"), strict=True):
         ax.set_xlabel(f"{side} ventricular volume, ml")
         ax.set_ylabel(f"{side} ventricular pressure, mmHg")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    finish(fig, axes, path, "best")
 
 
 def plot_fig2(results: dict[str, Result], path: Path, beats: int = 3) -> None:
@@ -68,13 +69,8 @@ def plot_fig2(results: dict[str, Result], path: Path, beats: int = 3) -> None:
     axes[0].set_ylabel("P_la, mmHg")
     axes[1].set_ylabel("P_as, mmHg")
     axes[1].set_xlabel("time in window, s")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
     axes[0].set_title("Atrial and arterial pressure (paper Fig. 2)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    finish(fig, axes, path)
 
 
 def plot_pump(result: Result, path: Path, title: str, seconds: float = 3.0) -> None:
@@ -91,10 +87,5 @@ def plot_pump(result: Result, path: Path, title: str, seconds: float = 3.0) -> N
     axes[1].set_ylabel("chamber volume, ml")
     axes[2].set_ylabel("driver pressure, mmHg")
     axes[2].set_xlabel("time in window, s")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
     axes[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    finish(fig, axes, path)

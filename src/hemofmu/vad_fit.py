@@ -184,6 +184,8 @@ def plot_fit(report: dict, path: Path) -> None:
     """Method 1 (fitted) against method 2: pump output flow over one pump beat."""
     import matplotlib.pyplot as plt
 
+    from hemofmu.plots import finish
+
     beat = report["beat"]
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(beat["t"], beat["q_out_method2"], label="method 2 (pneumatic, target)")
@@ -191,8 +193,4 @@ def plot_fit(report: dict, path: Path) -> None:
     ax.set_xlabel("time in pump beat, s")
     ax.set_ylabel("Q_out, ml/s")
     ax.set_title(f"Method-1 fit: Q_out RMS {report['validation_rms_ml_s']:.1f} ml/s")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    finish(fig, [ax], path)
