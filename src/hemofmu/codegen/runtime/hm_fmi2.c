@@ -1,8 +1,10 @@
-/* hemofmu runtime: the FMI 2.0 interface (co-simulation and model exchange).
+/* hemofmu runtime: the FMI 2.0 interface, part 1 - instance life cycle, values, FMU state,
+ * directional derivatives (part 2, hm_fmi2_modes.c: co-simulation and model exchange).
  *
  * Value references are laid out in contiguous blocks (see hm_model.h): parameters,
- * solver settings, inputs, outputs, states, state derivatives. Every fmi2 function of the
- * standard is exported; the call-order checks follow the FMI 2.0 state machine.
+ * solver settings, inputs, outputs, states, state derivatives, solver statistics. Every
+ * fmi2 function of the standard is exported; call-order checks follow the FMI 2.0 state
+ * machine.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -10,17 +12,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "hm_runtime.h"
+#include "hm_fmi2_internal.h"
 
-enum { S_INSTANTIATED = 1, S_INIT = 2, S_STEP = 4, S_EVENT = 8, S_CONT = 16, S_TERMINATED = 32,
-       S_ERROR = 64 };
-#define S_RUNNING (S_STEP | S_EVENT | S_CONT)
-#define S_AFTER_INST (S_INIT | S_RUNNING | S_TERMINATED)
-#define S_ANY (S_INSTANTIATED | S_AFTER_INST)
 #define STATE_MAGIC 0x686d666dU
-#define HM_EVENT_EPS 1e-7
 
-static void logmsg(hm_instance *inst, fmi2Status status, const char *category,
+void logmsg(hm_instance *inst, fmi2Status status, const char *category,
                    const char *fmt, ...) {
     char text[HM_MSG + 128];
     va_list args;
@@ -32,14 +28,14 @@ static void logmsg(hm_instance *inst, fmi2Status status, const char *category,
     inst->cb->logger(inst->cb->componentEnvironment, inst->name, status, category, "%s", text);
 }
 
-static int allowed(hm_instance *inst, const char *fn, int states) {
+int allowed(hm_instance *inst, const char *fn, int states) {
     if (!inst) return 0;
     if (inst->fmi_state & states) return 1;
     logmsg(inst, fmi2Error, "logStatusError", "%s: not allowed in the current state", fn);
     return 0;
 }
 
-static fmi2Status fail(hm_instance *inst, fmi2Status status) {
+fmi2Status fail(hm_instance *inst, fmi2Status status) {
     logmsg(inst, status, "logStatusError", "%s", inst->msg);
     if (status == fmi2Error) inst->fmi_state = S_ERROR;
     return status;
@@ -138,7 +134,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 }
 
 /* ---- values ---- */
-static int ensure_current(hm_instance *inst) {
+int ensure_current(hm_instance *inst) {
     if (inst->fmi_state == S_INIT) return hm_initialize(inst);
     return hm_refresh(inst);
 }
@@ -224,7 +220,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     return fmi2OK;
 }
 
-static fmi2Status no_such(hm_instance *inst, const char *fn, size_t n) {
+fmi2Status no_such(hm_instance *inst, const char *fn, size_t n) {
     if (n == 0) return fmi2OK;
     logmsg(inst, fmi2Error, "logStatusError", "%s: the model has no such variables", fn);
     return fmi2Error;
@@ -372,162 +368,3 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     return fmi2OK;
 }
 
-/* ---- co-simulation ---- */
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                       const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr; (void)order; (void)value;
-    return no_such(c, "fmi2SetRealInputDerivatives", n);
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                        const fmi2Integer order[], fmi2Real value[]) {
-    (void)vr; (void)order; (void)value;
-    return no_such(c, "fmi2GetRealOutputDerivatives", n);
-}
-
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior) {
-    hm_instance *inst = c;
-    (void)no_prior;
-    if (!allowed(inst, "fmi2DoStep", S_STEP)) return fmi2Error;
-    if (fabs(t - inst->d.t) > 1e-9 * (1.0 + fabs(t))) {
-        logmsg(inst, fmi2Error, "logStatusError", "fmi2DoStep: communication point %.12g s is "
-               "not the current time %.12g s", t, inst->d.t);
-        return fmi2Error;
-    }
-    if (!(h >= 0.0) || !isfinite(h)) {
-        logmsg(inst, fmi2Error, "logStatusError", "fmi2DoStep: step %g s is not >= 0", h);
-        return fmi2Error;
-    }
-    hm_data backup = inst->d;
-    if (hm_advance(inst, t + h) != HM_OK) {
-        double reached = inst->d.last_good_t;
-        inst->d = backup;
-        inst->d.last_good_t = reached;
-        return fail(inst, fmi2Discard);
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2CancelStep(fmi2Component c) {
-    hm_instance *inst = c;
-    logmsg(inst, fmi2Error, "logStatusError", "fmi2CancelStep: doStep is synchronous");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status *value) {
-    (void)c; (void)kind; *value = fmi2OK; return fmi2OK;
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value) {
-    hm_instance *inst = c;
-    if (!inst || kind != fmi2LastSuccessfulTime) return fmi2Discard;
-    *value = inst->d.last_good_t;
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Integer *value) {
-    (void)c; (void)kind; (void)value; return fmi2Discard;
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value) {
-    (void)c; (void)kind; (void)value; return fmi2Discard;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2String *value) {
-    (void)c; (void)kind; (void)value; return fmi2Discard;
-}
-
-/* ---- model exchange ---- */
-fmi2Status fmi2EnterEventMode(fmi2Component c) {
-    hm_instance *inst = c;
-    if (!allowed(inst, "fmi2EnterEventMode", S_EVENT | S_CONT)) return fmi2Error;
-    inst->fmi_state = S_EVENT;
-    return fmi2OK;
-}
-
-fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
-    hm_instance *inst = c;
-    if (!allowed(inst, "fmi2NewDiscreteStates", S_EVENT)) return fmi2Error;
-    double before[HM_ARR(HM_NM)];
-    memcpy(before, inst->d.m, sizeof before);
-    inst->d.dirty = 1;
-    if (hm_refresh(inst) != HM_OK) return fail(inst, fmi2Error);
-    info->newDiscreteStatesNeeded = fmi2False;
-    info->terminateSimulation = fmi2False;
-    info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = memcmp(before, inst->d.m, sizeof before) != 0;
-    info->nextEventTimeDefined = fmi2False;
-    info->nextEventTime = 0.0;
-    return fmi2OK;
-}
-
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
-    hm_instance *inst = c;
-    if (!allowed(inst, "fmi2EnterContinuousTimeMode", S_EVENT)) return fmi2Error;
-    inst->fmi_state = S_CONT;
-    return fmi2OK;
-}
-
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean no_set_prior,
-                                       fmi2Boolean *enter_event_mode, fmi2Boolean *terminate) {
-    hm_instance *inst = c;
-    (void)no_set_prior;
-    if (!allowed(inst, "fmi2CompletedIntegratorStep", S_CONT)) return fmi2Error;
-    *enter_event_mode = fmi2False;
-    *terminate = fmi2False;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) {
-    hm_instance *inst = c;
-    if (!allowed(inst, "fmi2SetTime", S_EVENT | S_CONT)) return fmi2Error;
-    inst->d.t = t;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    hm_instance *inst = c;
-    if (!allowed(inst, "fmi2SetContinuousStates", S_EVENT | S_CONT)) return fmi2Error;
-    if (nx != HM_NX) return no_such(inst, "fmi2SetContinuousStates", 1);
-    memcpy(inst->d.x, x, sizeof(double) * HM_NX);
-    return hm_solve_z(inst) == HM_OK ? fmi2OK : fail(inst, fmi2Error);
-}
-
-fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    hm_instance *inst = c;
-    if (!allowed(inst, "fmi2GetContinuousStates", S_AFTER_INST)) return fmi2Error;
-    if (nx != HM_NX) return no_such(inst, "fmi2GetContinuousStates", 1);
-    if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
-    memcpy(x, inst->d.x, sizeof(double) * HM_NX);
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
-    hm_instance *inst = c;
-    if (!allowed(inst, "fmi2GetDerivatives", S_AFTER_INST)) return fmi2Error;
-    if (nx != HM_NX) return no_such(inst, "fmi2GetDerivatives", 1);
-    if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
-    hm_derivatives(inst);
-    memcpy(dx, inst->xdot, sizeof(double) * HM_NX);
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real g[], size_t ni) {
-    hm_instance *inst = c;
-    if (!allowed(inst, "fmi2GetEventIndicators", S_AFTER_INST)) return fmi2Error;
-    if (ni != HM_NM) return no_such(inst, "fmi2GetEventIndicators", 1);
-    if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
-    if (HM_NM) hm_guards(inst, g);
-    /* hysteresis: the indicator of mode m is g + (2 m - 1) eps, so at the located root the
-     * guard is already past zero (the mode toggles in fmi2NewDiscreteStates) and after the
-     * toggle the indicator sits at -2 eps, clear of zero, instead of being parked at 0 where
-     * an integrator's root finder would deactivate it */
-    for (int i = 0; i < HM_NM; i++) g[i] += (2.0 * inst->d.m[i] - 1.0) * HM_EVENT_EPS;
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real nominal[], size_t nx) {
-    (void)c;
-    for (size_t i = 0; i < nx; i++) nominal[i] = 1.0;
-    return fmi2OK;
-}
