@@ -1,6 +1,7 @@
 """Speed benchmark, side by side in one run: FMU kernel, fmpy, CasADi IDAS, svZeroDSolver.
 
-Figures are simulated seconds per wall second (x real time) of the `normal` scenario, each
+Figures are simulated seconds per wall second (x real time) of the `normal` scenario (and
+the kernel of `lvad`, the same loop with the POLVAD), each
 the median of several repeats (min and max reported, so the noise of a shared machine is
 visible), plus the ratios between them, the FMU build time and the memory of one instance.
 
@@ -127,8 +128,10 @@ def main() -> None:
         start = time.perf_counter()
         fmu = build_fmu(scenario_spec(load_model("normal")), Path(scratch) / "normal.fmu")
         build_seconds = time.perf_counter() - start
+        lvad = build_fmu(scenario_spec(load_model("lvad")), Path(scratch) / "lvad.fmu")
         figures = {
             "kernel_one_dostep_60s": timed(kernel_job(fmu), args.repeats),
+            "kernel_lvad_one_dostep_60s": timed(kernel_job(lvad), args.repeats),
             "fmpy_simulate_fmu_cs_10ms": timed(fmpy_job(fmu), args.repeats),
             "casadi_idas_reference": timed(reference_job(), max(1, args.repeats // 2)),
             "svzerod_closed_loop_coronary_1000pts": timed(
@@ -139,7 +142,7 @@ def main() -> None:
         memory = instance_memory(fmu)
     kernel = figures["kernel_one_dostep_60s"]["x_real_time"]
     ratios = {f"kernel_over_{key}": kernel / value["x_real_time"]
-              for key, value in figures.items() if key != "kernel_one_dostep_60s"}
+              for key, value in figures.items() if not key.startswith("kernel_")}
     report = {"machine": {"python": platform.python_version(), "cpu_count": 2,
                           "processor": platform.processor() or platform.machine()},
               "scenario": "normal", "simulated_seconds_per_timing": SIMULATED,

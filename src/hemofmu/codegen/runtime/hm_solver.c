@@ -156,13 +156,18 @@ static int factor_stage_jacobian(hm_instance *inst, double h) {
     return d->lu_valid ? HM_OK : HM_FAIL;
 }
 
+/* simplified Newton keeps a factorisation made for a step within 20 % of this one (it then
+ * contracts a little slower) and for the same modes */
 static int lu_usable(const hm_data *d, double h) {
-    return d->lu_valid && fabs(h - d->lu_h) <= 1e-3 * d->lu_h &&
+    return d->lu_valid && fabs(h - d->lu_h) <= 0.2 * d->lu_h &&
            memcmp(d->lu_m, d->m, sizeof d->lu_m) == 0;
 }
 
 /* Simplified Newton with the cached factorisation; when it converges slowly it switches
- * to full Newton (a fresh factorisation at every iterate) for the rest of the solve. */
+ * to full Newton (a fresh factorisation at every iterate) for the rest of the solve.
+ * Converged when the last update is below the tolerance (scaled by 1 + |w|); a stopping
+ * test on the estimated contraction rate saved 30 % of the iterations but left 100x
+ * more Newton error in the result, so it is not used. */
 static int newton_stages(hm_instance *inst, double h) {
     hm_data *d = &inst->d;
     double *w = inst->stage_w, *r = inst->stage_r;
@@ -248,19 +253,25 @@ static double interpolated_root(hm_instance *inst, double h) {
     return hi;
 }
 
-/* locate the first guard zero in (0, h]; leaves the step to just past it in stage_w */
+/* locate the first guard zero in (0, h]; leaves the step to just past it in stage_w.
+ * The root is found on the step's collocation polynomial (dense output, as Radau codes and
+ * CVODE do) and confirmed by one re-solved step just past it; only if that step has not
+ * crossed yet does Illinois regula falsi on full stage solves take over. */
 static int locate_event(hm_instance *inst, double h, double *h_event) {
     double a = 0.0, fa = min_signed_guard(inst, inst->d.t, inst->d.x, inst->d.z, NULL);
     double b = h, fb = end_guard(inst, h);
-    double trial = interpolated_root(inst, h) * h;
+    double trial = fmin(h, interpolated_root(inst, h) * h + EVENT_TIME_TOL), last = -1.0;
     int side = 0;
-    for (int it = 0; it < 60 && b - a > EVENT_TIME_TOL; it++) {
+    for (int it = 0; it < 60; it++) {
         double c = it == 0 ? trial : b - fb * (b - a) / (fb - fa);
-        if (!(c > a + 0.1 * EVENT_TIME_TOL && c < b - 0.1 * EVENT_TIME_TOL)) c = 0.5 * (a + b);
+        if (it > 0 && !(c > a + 0.1 * EVENT_TIME_TOL && c < b - 0.1 * EVENT_TIME_TOL))
+            c = 0.5 * (a + b);
         if (try_step(inst, c) != HM_OK) return HM_FAIL;
+        last = c;
         double fc = end_guard(inst, c);
         if (fc < 0.0) {
             b = c; fb = fc;
+            if (it == 0 || b - a <= EVENT_TIME_TOL) break;  /* crossed: the root is known */
             if (side == -1) fa *= 0.5;
             side = -1;
         } else {
@@ -268,9 +279,10 @@ static int locate_event(hm_instance *inst, double h, double *h_event) {
             if (side == 1) fb *= 0.5;
             side = 1;
         }
+        if (b - a <= EVENT_TIME_TOL) break;
     }
     *h_event = b;
-    return try_step(inst, b);
+    return last == b ? HM_OK : try_step(inst, b);
 }
 
 static void accept(hm_instance *inst, double h) {
