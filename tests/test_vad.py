@@ -28,6 +28,7 @@ from hemofmu.model import load_model
 from hemofmu.periodic import common_period_beats
 from hemofmu.runner import Run, run_scenario
 from hemofmu.scenarios import UNITS
+from hemofmu.simulate import Experiment, simulate
 
 
 class Evaluated:
@@ -103,7 +104,7 @@ def test_elastance_chamber() -> None:
 @pytest.fixture(scope="module")
 def assisted() -> dict[str, Run]:
     return {name: run_scenario(name, show_progress=False, solver="fmu")
-            for name in ("lvad", "rvad", "lvad_co", "lvad_counter")}
+            for name in ("lvad", "rvad", "lvad_co", "lvad_counter", "lvad_apex", "bivad")}
 
 
 def test_lvad_against_lhf(assisted: dict[str, Run], lhf_run: Run) -> None:
@@ -128,6 +129,35 @@ def test_counter_pulsation_raises_coronary_flow_and_lowers_lv_peak(
     co, counter = assisted["lvad_co"].summary, assisted["lvad_counter"].summary
     assert counter["coronary_flow_ml_min"] > co["coronary_flow_ml_min"]
     assert counter["lv_peak_pressure_mmhg"] < co["lv_peak_pressure_mmhg"]
+
+
+def test_apical_lvad_unloads_more_and_bivad_supports_both_sides(
+        assisted: dict[str, Run], lhf_run: Run, rhf_run: Run) -> None:
+    apex, atrial = assisted["lvad_apex"].summary, assisted["lvad"].summary
+    assert apex["cardiac_output_l_min"] < 0.5 * atrial["cardiac_output_l_min"]
+    assert apex["total_systemic_flow_l_min"] >= 4.5
+    bivad = assisted["bivad"].summary
+    assert bivad["la_mean_mmhg"] < lhf_run.summary["la_mean_mmhg"]
+    assert bivad["ra_mean_mmhg"] < rhf_run.summary["ra_mean_mmhg"]
+    assert abs(bivad["blood_volume_drift_ml"]) < 1e-6 * bivad["blood_volume_ml"]
+
+
+def test_pump_unit_fmu_matches_the_reference(tmp_path: Path) -> None:
+    model = load_model("polvad", folder=UNITS)
+    reference = simulate(model, Experiment(duration=12.0, until_periodic=False,
+                                           output_interval=1e-3))
+    runner = FmuRunner(build_fmu(scenario_spec(model), tmp_path / "pump.fmu"))
+    rows = []
+    for k in range(1, 12001):
+        runner.step_to(k * 1e-3)
+        rows.append(runner.get(["Q_out", "V_vad"]))
+    runner.close()
+    rows, t = np.array(rows), np.arange(1, 12001) * 1e-3
+    window, ref_window = t > 6.0, reference.t > 6.0
+    ref_flow = np.trapezoid(reference["Q_out"][ref_window], reference.t[ref_window]) / (
+        reference.t[ref_window][-1] - reference.t[ref_window][0])
+    assert rows[window, 0].mean() == pytest.approx(ref_flow, rel=0.01)
+    assert rows[window, 1].max() == pytest.approx(reference["V_vad"][ref_window].max(), rel=0.01)
 
 
 def test_no_pressure_spike_at_the_end_stops(tmp_path: Path) -> None:

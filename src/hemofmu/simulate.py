@@ -218,8 +218,14 @@ def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol
     return s, located
 
 
+OPEN_LOOP_STRETCH = 1.0  # s: integration stretch of a unit without a heart (no beats)
+
+
 def _beat_end(dae: Dae, s: State) -> float:
-    """Time (s) at which the cardiac phase reaches its next whole beat."""
+    """Time (s) at which the cardiac phase reaches its next whole beat (for an open-loop
+    unit without a pacemaker: the end of the next fixed stretch, which is not a beat)."""
+    if PHASE_STATE not in dae.x_names:
+        return s.t + OPEN_LOOP_STRETCH + 1.0  # never reached exactly: no beat bookkeeping
     phase = s.x[dae.index("x", PHASE_STATE)]
     rate = s.p[dae.index("p", HEART_RATE)] / 60.0
     return s.t + (np.floor(phase + 1e-9) + 1.0 - phase) / rate
@@ -238,7 +244,8 @@ def _to_result(dae: Dae, trace: Trace, beats: list[float], periodic: bool, chang
     signals.update({name: columns[5][i] for i, name in enumerate(dae.m_names)})
     units = {name: dae.units.get(name, "") for name in signals}
     return Result(np.array(trace.t), signals, units, beats, periodic, change, located, applied,
-                  common_period_beats(dae, trace.p[-1]) or MAX_COMMON_BEATS)
+                  (common_period_beats(dae, trace.p[-1]) or MAX_COMMON_BEATS)
+                  if PHASE_STATE in dae.x_names else 1)
 
 
 def simulate(model: Model, experiment: Experiment,
@@ -256,13 +263,15 @@ def simulate(model: Model, experiment: Experiment,
     pending = sorted(model.events + experiment.events, key=lambda e: e.time)
     last_event = pending[-1].time if pending else 0.0
     moving = moving_states(dae)
-    monitor = PeriodicMonitor(common_period_beats(dae, p), experiment.periodic_tolerance,
-                              experiment.min_beats, last_event, [x0[moving]])
+    has_heart = PHASE_STATE in dae.x_names
+    monitor = PeriodicMonitor(common_period_beats(dae, p) if has_heart else None,
+                              experiment.periodic_tolerance, experiment.min_beats, last_event,
+                              [x0[moving]])
     beats, periodic, located, applied = [0.0], False, 0, []
     while experiment.duration - s.t > 1e-9:
         beat_end = _beat_end(dae, s)
         next_event = pending[0].time if pending else np.inf
-        t_stop = min(beat_end, next_event, experiment.duration)
+        t_stop = min(beat_end, next_event, experiment.duration, s.t + OPEN_LOOP_STRETCH)
         s, count = _run_stretch(solver, s, t_stop, experiment.output_interval,
                                 experiment.event_time_tolerance, trace)
         located += count
@@ -278,7 +287,7 @@ def simulate(model: Model, experiment: Experiment,
             if progress is not None:
                 progress(s.t)
             beats.append(s.t)
-            monitor.period = common_period_beats(dae, s.p)
+            monitor.period = common_period_beats(dae, s.p) if has_heart else None
             if monitor.settled(s.t, s.x[moving]):
                 periodic = True
                 if experiment.until_periodic:
