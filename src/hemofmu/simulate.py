@@ -9,7 +9,10 @@ result cannot chatter and does not depend on the output grid beyond the event to
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -44,6 +47,21 @@ class Experiment:
     event_time_tolerance: float = 1e-10
     record_from: float = 0.0
     events: tuple[Event, ...] = field(default_factory=tuple)
+
+
+@contextmanager
+def c_stderr_silenced() -> Iterator[None]:
+    """Mute the C-level stderr (IDAS prints its own message before CasADi raises; a failed
+    stretch is retried in shorter pieces and a real failure raises SimulationError)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 class SimulationError(RuntimeError):
@@ -112,7 +130,8 @@ class ReferenceSolver:
                 p: np.ndarray, m: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
         """Integrate [t0, t0 + h] with fixed modes: states and algebraics at the points."""
         try:
-            out = self.integrator(points)(x0=x, z0=z, p=np.concatenate([p, u, m, [t0, h]]))
+            with c_stderr_silenced():
+                out = self.integrator(points)(x0=x, z0=z, p=np.concatenate([p, u, m, [t0, h]]))
         except RuntimeError as exc:
             raise SimulationError(f"IDAS failed on [{t0:.6f}, {t0 + h:.6f}] s") from exc
         return np.asarray(out["xf"]).reshape(len(x), points), \
