@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.validation import validate_fmu
 
 from hemofmu.codegen.build import build_fmu, scenario_spec
@@ -57,6 +57,13 @@ def test_cs_only_and_me_only_builds_validate(tmp_path: Path) -> None:
         description = read_model_description(str(path))
         assert (description.coSimulation is not None) == (kind == "cs")
         assert (description.modelExchange is not None) == (kind == "me")
+    cs_only = tmp_path / "cs_unzipped"
+    subprocess.run(["unzip", "-q", str(tmp_path / "cs.fmu"), "-d", str(cs_only)], check=True)
+    as_model_exchange = FMU2Model(guid=read_model_description(str(tmp_path / "cs.fmu")).guid,
+                                  unzipDirectory=str(cs_only),
+                                  modelIdentifier="hemofmu_normal", instanceName="me")
+    with pytest.raises(Exception, match="instantiate"):
+        as_model_exchange.instantiate()
 
 
 def test_only_fmi2_symbols_are_exported(fmus: dict[str, Path], tmp_path: Path) -> None:

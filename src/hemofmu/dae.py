@@ -47,7 +47,6 @@ class Dae:
     parameter_specs: dict[str, ParameterSpec]
     aliases: dict[str, str]
     u_start: tuple[float, ...] = ()
-    blood_volume_name: str = "V_total"
 
     @property
     def inputs(self) -> list[ca.SX]:

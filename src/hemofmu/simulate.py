@@ -9,6 +9,7 @@ result cannot chatter and does not depend on the output grid beyond the event to
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from collections.abc import Callable, Iterator
@@ -45,7 +46,6 @@ class Experiment:
     rtol: float = 1e-9
     atol: float = 1e-9
     event_time_tolerance: float = 1e-10
-    record_from: float = 0.0
     events: tuple[Event, ...] = field(default_factory=tuple)
 
 
@@ -120,10 +120,11 @@ class ReferenceSolver:
         m = m.copy()
         for _ in range(4 * len(m) + 2):
             z = self.consistent_z(t, x, z, u, p, m)
-            wrong = self.signed_guards(t, x, z, u, p, m) < 0.0
-            if not wrong.any():
+            signed = self.signed_guards(t, x, z, u, p, m)
+            if not (signed < 0.0).any():
                 return m, z
-            m[np.argmax(wrong)] = 1.0 - m[np.argmax(wrong)]
+            worst = int(np.argmin(signed))  # the most negative first, as the C runtime does
+            m[worst] = 1.0 - m[worst]
         raise SimulationError(f"no consistent valve/flow-direction modes at t = {t:.6f} s")
 
     def advance(self, t0: float, h: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
@@ -215,18 +216,20 @@ def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol
     """Integrate to t_end, locating and applying every mode switch; returns (state, #events)."""
     located = 0
     while t_end - s.t > 1e-12:
-        span = t_end - s.t
-        xs, zs, span = _advance_robustly(solver, s, span, dt)
+        xs, zs, span = _advance_robustly(solver, s, t_end - s.t, dt)
         n = xs.shape[1]
         times = s.t + span * np.arange(1, n + 1) / n
+        if span == t_end - s.t:
+            times[-1] = t_end
         crossed = None
         for k in range(n):
             if np.min(solver.signed_guards(times[k], xs[:, k], zs[:, k], s.u, s.p, s.m)) < 0:
                 crossed = k
                 break
             trace.add(times[k], xs[:, k], zs[:, k], s.p, s.m)
-        if crossed is None:
-            return State(t_end, xs[:, -1], zs[:, -1], s.u, s.p, s.m), located
+        if crossed is None:  # the whole span (maybe shortened by a retry) is clean
+            s = State(times[-1], xs[:, -1], zs[:, -1], s.u, s.p, s.m)
+            continue
         if crossed > 0:
             s = State(times[crossed - 1], xs[:, crossed - 1], zs[:, crossed - 1], s.u, s.p, s.m)
         s = _locate(solver, s, times[crossed] - s.t, tol)
@@ -244,7 +247,7 @@ def _beat_end(dae: Dae, s: State) -> float:
     """Time (s) at which the cardiac phase reaches its next whole beat (for an open-loop
     unit without a pacemaker: the end of the next fixed stretch, which is not a beat)."""
     if PHASE_STATE not in dae.x_names:
-        return s.t + OPEN_LOOP_STRETCH + 1.0  # never reached exactly: no beat bookkeeping
+        return math.inf
     phase = s.x[dae.index("x", PHASE_STATE)]
     rate = s.p[dae.index("p", HEART_RATE)] / 60.0
     return s.t + (np.floor(phase + 1e-9) + 1.0 - phase) / rate

@@ -11,6 +11,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import fmpy
 import numpy as np
 
@@ -39,12 +40,15 @@ class FmuSpec:
     fmi_types: tuple[str, ...] = ("cs", "me")
 
 
-def kernel_sizes(dae: Dae) -> dict[str, int]:
+def kernel_sizes(functions: list[ca.Function]) -> dict[str, int]:
     """Array sizes for hm_model.h, including the CasADi work-array maxima."""
-    functions = kernel_functions(dae)
+    dae = functions[0]  # hm_start(p) -> x0, z0
+    nx, nz = dae.size1_out(0), dae.size1_out(1)
+    dims = {f.name(): f for f in functions}
+    output = dims["hm_output"]
     return {
-        "nx": dae.x.numel(), "nz": dae.z.numel(), "nu": dae.u.numel(), "np": dae.p.numel(),
-        "nm": dae.m.numel(), "ny": dae.y.numel(), "nstage": len(RADAU_C),
+        "nx": nx, "nz": nz, "nu": output.size1_in(3), "np": output.size1_in(4),
+        "nm": output.size1_in(5), "ny": output.size1_out(0), "nstage": len(RADAU_C),
         "sz_arg": max(f.sz_arg() for f in functions), "sz_res": max(f.sz_res() for f in functions),
         "sz_iw": max(f.sz_iw() for f in functions), "sz_w": max(f.sz_w() for f in functions),
     }
@@ -53,14 +57,16 @@ def kernel_sizes(dae: Dae) -> dict[str, int]:
 def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
     """Write all C sources into `folder`; returns (guid, modelDescription text)."""
     folder.mkdir(parents=True, exist_ok=True)
-    generate_kernel(spec.dae, "hm_kernel.c", str(folder))
+    functions = kernel_functions(spec.dae)
+    generate_kernel(functions, "hm_kernel.c", str(folder))
     table = variable_table(spec.dae, spec.parameters,
                            dict(zip(spec.dae.u_names, spec.dae.u_start, strict=True)))
     digest = hashlib.sha256((folder / "hm_kernel.c").read_bytes())
     digest.update(repr([(v.name, v.vr, v.start, v.variability) for v in table]).encode())
     digest.update(spec.identifier.encode())
     guid = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"
-    (folder / "hm_model.h").write_text(model_header(table, kernel_sizes(spec.dae), guid))
+    (folder / "hm_model.h").write_text(model_header(table, kernel_sizes(functions), guid,
+                                                    spec.fmi_types, RADAU_C))
     for source in RUNTIME.iterdir():
         shutil.copy(source, folder / source.name)
     for header in FMI_HEADERS:

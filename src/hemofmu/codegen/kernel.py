@@ -80,10 +80,10 @@ def kernel_functions(dae: Dae) -> list[ca.Function]:
     ]
 
 
-def generate_kernel(dae: Dae, filename: str, folder: str) -> None:
+def generate_kernel(functions: list[ca.Function], filename: str, folder: str) -> None:
     """Write `folder/filename` (C) and its header from the kernel functions."""
     generator = ca.CodeGenerator(filename, {"with_header": True, "casadi_real": "double",
                                             "casadi_int": "long long int"})
-    for function in kernel_functions(dae):
+    for function in functions:
         generator.add(function)
     generator.generate(folder + "/")

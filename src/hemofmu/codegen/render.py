@@ -72,8 +72,9 @@ def _c_double(value: float) -> str:
     return "INFINITY" if math.isinf(value) else repr(float(value))
 
 
-def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str) -> str:
-    """hm_model.h: sizes, value-reference blocks, parameter metadata, GUID."""
+def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
+                 fmi_types: tuple[str, ...], radau_c: tuple[float, ...]) -> str:
+    """hm_model.h: sizes, value-reference blocks, parameter metadata, GUID, method nodes."""
     first = offsets(table)
     params = [v for v in table if v.kind == "parameter"]
     inputs = [v for v in table if v.kind == "input"]
@@ -83,6 +84,10 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str) -> 
              "#ifndef HM_MODEL_H", "#define HM_MODEL_H", "#include <math.h>",
              f'#define HM_GUID "{guid}"']
     lines += [f"#define HM_{key.upper()} {value}" for key, value in sizes.items()]
+    lines += [f"#define HM_NSTATS {sum(v.kind == 'statistic' for v in table)}",
+              f"#define HM_HAS_CS {int('cs' in fmi_types)}",
+              f"#define HM_HAS_ME {int('me' in fmi_types)}",
+              "#define HM_RADAU_C {" + ", ".join(repr(c) for c in radau_c) + "}"]
     lines += [f"#define HM_VR_P {first['parameter']}", f"#define HM_VR_STEP {first['solver']}",
               f"#define HM_VR_TOL {first['solver'] + 1}", f"#define HM_VR_U {first['input']}",
               f"#define HM_VR_Y {first['output']}", f"#define HM_VR_X {first['state']}",

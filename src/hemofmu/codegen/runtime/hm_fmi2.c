@@ -66,6 +66,12 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                        HM_GUID);
         return NULL;
     }
+    if ((type == fmi2CoSimulation && !HM_HAS_CS) || (type == fmi2ModelExchange && !HM_HAS_ME)) {
+        if (cb->logger)
+            cb->logger(cb->componentEnvironment, name ? name : "?", fmi2Error, "logStatusError",
+                       "fmi2Instantiate: this FMU was not built for that FMI type");
+        return NULL;
+    }
     hm_instance *inst = cb->allocateMemory(1, sizeof(hm_instance));
     if (!inst) return NULL;
     memset(inst, 0, sizeof *inst);
@@ -185,6 +191,11 @@ static int check_value(hm_instance *inst, fmi2ValueReference r, double v) {
             snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s is fixed after initialization", name);
             return HM_FAIL;
         }
+        if (inst->fmi_state & S_CONT) {
+            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s is a parameter: set it in event mode, "
+                     "not in continuous-time mode", name);
+            return HM_FAIL;
+        }
         return HM_OK;
     }
     if (r == HM_VR_STEP || r == HM_VR_TOL) {
@@ -221,6 +232,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 }
 
 fmi2Status no_such(hm_instance *inst, const char *fn, size_t n) {
+    if (!inst) return fmi2Error;
     if (n == 0) return fmi2OK;
     logmsg(inst, fmi2Error, "logStatusError", "%s: the model has no such variables", fn);
     return fmi2Error;

@@ -33,18 +33,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
         logmsg(inst, fmi2Error, "logStatusError", "fmi2DoStep: step %g s is not >= 0", h);
         return fmi2Error;
     }
-    hm_data backup = inst->d;
-    if (hm_advance(inst, t + h) != HM_OK) {
-        double reached = inst->d.last_good_t;
-        inst->d = backup;
-        inst->d.last_good_t = reached;
+    if (hm_advance(inst, t + h) != HM_OK)  /* the state stays at fmi2LastSuccessfulTime */
         return fail(inst, fmi2Discard);
-    }
     return fmi2OK;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
     hm_instance *inst = c;
+    if (!inst) return fmi2Error;
     logmsg(inst, fmi2Error, "logStatusError", "fmi2CancelStep: doStep is synchronous");
     return fmi2Error;
 }
@@ -117,7 +113,7 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) {
     hm_instance *inst = c;
     if (!allowed(inst, "fmi2SetTime", S_EVENT | S_CONT)) return fmi2Error;
     inst->d.t = t;
-    return fmi2OK;
+    return hm_solve_z(inst) == HM_OK ? fmi2OK : fail(inst, fmi2Error);
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {

@@ -38,7 +38,7 @@ typedef struct {
     double prev_h;
     double prev_start[HM_ARR(HM_NX + HM_NZ)];
     double prev_w[HM_NW];
-    double counters[4];   /* steps, Newton iterations, factorisations, events */
+    double counters[HM_NSTATS];  /* steps, Newton iterations, factorisations, mode switches */
 } hm_data;
 
 typedef struct {
@@ -53,7 +53,7 @@ typedef struct {
     double *res[HM_SZ_RES];
     long long int iw[HM_ARR(HM_SZ_IW)];
     double w[HM_ARR(HM_SZ_W)];
-    double stage_w[HM_NW], stage_r[HM_NW], stage_j[HM_NW * HM_NW];
+    double stage_w[HM_NW], stage_r[HM_NW];
     double sens[HM_ARR(HM_NS_ROWS * HM_NS_COLS)];
     double y[HM_ARR(HM_NY)];
     double xdot[HM_ARR(HM_NX)];

@@ -18,7 +18,9 @@
 #define MAX_HALVINGS 12
 #define EVENT_TIME_TOL 1e-10
 
-static const double RADAU_C[2] = {1.0 / 3.0, 1.0};
+static const double RADAU_C[HM_NSTAGE] = HM_RADAU_C;
+/* the predictor and the dense output below are the 2-stage collocation polynomial */
+typedef char hm_two_stages[HM_NSTAGE == 2 ? 1 : -1];
 
 /* ---- dense LU with partial pivoting, column-major ---- */
 static int lu_factor(int n, double *a, int *piv) {
