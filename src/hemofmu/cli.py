@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
+from fmpy.fmi1 import FMICallException
+
+from hemofmu.codegen.build import BuildError
 from hemofmu.errors import InputError
 from hemofmu.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
+from hemofmu.simulate import SimulationError
 
 TABLE_KEYS = (
     ("cardiac_output_l_min", "cardiac output", "L/min"),
@@ -124,7 +129,8 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: exit code 0 on success, 2 on bad input (one message, nothing written)."""
     args = parser().parse_args(argv)
-    if getattr(args, "duration", None) is not None and not args.duration > 0:
+    duration = getattr(args, "duration", None)
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
         print("hemofmu: error: --duration: must be a positive number of seconds", file=sys.stderr)
         return 2
     try:
@@ -132,6 +138,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"hemofmu: error: {exc}", file=sys.stderr)
         return 2
+    except (SimulationError, FMICallException, BuildError) as exc:
+        print(f"hemofmu: failed: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -76,6 +76,9 @@ def load_model(scenario_name: str, root: Path | None = None, folder: str = SCENA
         name = dae.aliases.get(event.name, event.name)
         if name not in dae.parameter_specs:
             raise InputError(event.entry.origin, event.name, "unknown parameter in event")
+        if not dae.parameter_specs[name].tunable:
+            raise InputError(event.entry.origin, event.name, "cannot change during a run "
+                             "(set it in the scenario's overrides)")
         check_entry(event.name, event.entry, dae.parameter_specs[name])
     vector = np.array([values[name] for name in dae.p_names])
     return Model(scenario, dae, vector)

@@ -57,12 +57,22 @@ def _instance(source: str, path: str, raw: object) -> Instance:
     return Instance(path, cls, options)
 
 
-def _pairs(source: str, key: str, raw: object) -> list[list[str]]:
+def _pairs(source: str, key: str, raw: object, exact: int | None = None) -> list[list[str]]:
+    """A list of lists of dotted names (at least 2 each, or exactly `exact`)."""
     if not isinstance(raw, list) or not all(
         isinstance(item, list) and len(item) >= 2 and all(isinstance(s, str) for s in item)
+        and (exact is None or len(item) == exact)
         for item in raw
     ):
-        raise InputError(source, key, "expected a list of [\"a.port\", \"b.port\", ...] lists")
+        shape = "[\"from.output\", \"to.input\"]" if exact == 2 else "[\"a.port\", \"b.port\", ...]"
+        raise InputError(source, key, f"expected a list of {shape} lists")
+    return raw
+
+
+def _table(source: str, key: str, raw: object) -> dict:
+    """A TOML table, or an InputError naming its key."""
+    if not isinstance(raw, dict):
+        raise InputError(source, key, f"expected a table, got {type(raw).__name__}")
     return raw
 
 
@@ -131,24 +141,29 @@ def load_netlist(path: Path) -> Netlist:
     """Parse a netlist TOML file into resolved instances and connections."""
     source = str(path)
     data = _read_netlist_data(path, path.parent)
+    for key in ("components", "blocks", "outputs", "aliases", "inputs"):
+        _table(source, key, data.get(key, {}))
     instances = [_instance(source, name, raw) for name, raw in data.get("components", {}).items()]
     connections: list[tuple[str, ...]] = []
     signals: list[tuple[str, str]] = []
     exposed: dict[str, str] = {}
     for block, raw_table in data.get("blocks", {}).items():
-        table = _block_table(source, path.parent, block, raw_table)
+        table = _block_table(source, path.parent, block, _table(source, f"blocks.{block}",
+                                                                  raw_table))
+        for key in ("components", "ports"):
+            _table(source, f"blocks.{block}.{key}", table.get(key, {}))
         for name, raw in table.get("components", {}).items():
             instances.append(_instance(source, f"{block}.{name}", raw))
         for group in _pairs(source, f"blocks.{block}.connections", table.get("connections", [])):
             connections.append(tuple(f"{block}.{ref}" for ref in group))
-        for a, b in _pairs(source, f"blocks.{block}.signals", table.get("signals", [])):
+        for a, b in _pairs(source, f"blocks.{block}.signals", table.get("signals", []), 2):
             signals.append((f"{block}.{a}", f"{block}.{b}"))
         for port, ref in table.get("ports", {}).items():
             exposed[f"{block}.{port}"] = f"{block}.{ref}"
     for group in _pairs(source, "connections", data.get("connections", [])):
         connections.append(tuple(exposed.get(ref, ref) for ref in group))
     signals += [(exposed.get(a, a), exposed.get(b, b))
-                for a, b in _pairs(source, "signals", data.get("signals", []))]
+                for a, b in _pairs(source, "signals", data.get("signals", []), 2)]
     return Netlist(
         source=source,
         instances=tuple(instances),

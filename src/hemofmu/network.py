@@ -171,11 +171,15 @@ def flatten(netlist: Netlist) -> Dae:
     y_names.append("V_total")
     y_exprs.append(sum((v for s in scopes for v in s.blood_volume), ca.SX(0)))
     units["V_total"] = "ml"
+    input_names, input_starts = _input_names(netlist, open_inputs)
+    taken = set(y_names) | {v.name for v in states} | set(specs) | set(input_names)
     for alias, target in netlist.aliases.items():
         if target not in specs:
             raise InputError(netlist.source, f"aliases.{alias}", f"no parameter {target!r}")
+        if alias in taken:
+            raise InputError(netlist.source, f"aliases.{alias}", "the name is already a "
+                             "variable of the model")
     units.update({name: spec.unit for name, spec in specs.items()})
-    input_names, input_starts = _input_names(netlist, open_inputs)
     units.update({name: var.unit for name, var in zip(input_names, open_inputs, strict=True)})
     return Dae(
         t=time, x=x, z=z, u=u, p=p, m=m,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,8 +61,12 @@ def parse_events(raw: object, origin: str) -> tuple[Event, ...]:
         key = f"events[{k}]"
         if not isinstance(item, dict) or not {"time", "parameter", "value", "unit"} <= set(item):
             raise InputError(origin, key, "needs time, parameter, value and unit")
+        unknown = set(item) - {"time", "parameter", "value", "unit", "source"}
+        if unknown:
+            raise InputError(origin, f"{key}.{sorted(unknown)[0]}", "unknown key in an event")
         time = item["time"]
-        if isinstance(time, bool) or not isinstance(time, int | float) or not time >= 0.0:
+        if (isinstance(time, bool) or not isinstance(time, int | float) or not time >= 0.0
+                or not math.isfinite(time)):
             raise InputError(origin, f"{key}.time", f"must be a number >= 0, got {time!r}")
         entry = parse_entry({f: item[f] for f in ("value", "unit", "source") if f in item},
                             origin, f"{key}.{item['parameter']}")
@@ -86,10 +91,14 @@ def load_scenario(name: str, root: Path | None = None, folder: str = SCENARIOS,
     parent = (load_scenario(data["extends"], root, folder, (*_seen, name))
               if "extends" in data else None)
     overrides = dict(parent.overrides) if parent else {}
-    overrides.update(flatten_entries(data.get("overrides", {}), str(path)))
+    raw_overrides = data.get("overrides", {})
+    if not isinstance(raw_overrides, dict):
+        raise InputError(str(path), "overrides", "expected a table of {value, unit} entries")
+    overrides.update(flatten_entries(raw_overrides, str(path)))
     events = (parent.events if parent else ()) + parse_events(data.get("events", []), str(path))
     duration = data.get("duration", parent.duration if parent else 60.0)
-    if isinstance(duration, bool) or not isinstance(duration, int | float) or duration <= 0:
+    if (isinstance(duration, bool) or not isinstance(duration, int | float)
+            or not math.isfinite(duration) or duration <= 0):
         raise InputError(str(path), "duration", f"must be a positive number, got {duration!r}")
     netlist = data.get("netlist", parent.netlist.stem if parent else "circulation")
     parameters = data.get("parameters",

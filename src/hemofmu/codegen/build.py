@@ -29,6 +29,10 @@ CFLAGS = ("-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-fPIC", "-shared"
           "-std=c99", "-D_DEFAULT_SOURCE")
 
 
+class BuildError(RuntimeError):
+    """The generated C did not compile (the compiler's message is attached)."""
+
+
 @dataclass(frozen=True)
 class FmuSpec:
     """What to build: a DAE with its parameter values, a name, the FMI types."""
@@ -83,7 +87,7 @@ def compile_shared(sources: Path, target: Path) -> None:
     command = ["gcc", *CFLAGS, f"-I{sources}", *files, "-o", str(target), "-lm"]
     done = subprocess.run(command, capture_output=True, text=True, check=False)
     if done.returncode != 0:
-        raise RuntimeError(f"C compilation failed:\n{done.stderr}")
+        raise BuildError(f"C compilation failed:\n{done.stderr}")
 
 
 def build_fmu(spec: FmuSpec, out: Path) -> Path:
