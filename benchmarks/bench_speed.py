@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import os
 import platform
 import statistics
 import tempfile
@@ -143,7 +144,7 @@ def main() -> None:
     kernel = figures["kernel_one_dostep_60s"]["x_real_time"]
     ratios = {f"kernel_over_{key}": kernel / value["x_real_time"]
               for key, value in figures.items() if not key.startswith("kernel_")}
-    report = {"machine": {"python": platform.python_version(), "cpu_count": 2,
+    report = {"machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
                           "processor": platform.processor() or platform.machine()},
               "scenario": "normal", "simulated_seconds_per_timing": SIMULATED,
               "fmu_build_seconds": build_seconds, "speed": figures, "ratios": ratios,

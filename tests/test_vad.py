@@ -45,7 +45,10 @@ class Evaluated:
         self.names, self.symbols = list(named), ca.vertcat(*named.values())
 
     def __call__(self, expr: ca.SX, **values: float) -> float:
-        vector = [values.get(n.removeprefix("c.").replace(".", "_"), 0.0) for n in self.names]
+        keys = [n.removeprefix("c.").replace(".", "_") for n in self.names]
+        unknown = set(values) - set(keys)
+        assert not unknown, f"no such symbol: {sorted(unknown)}"
+        vector = [values.get(key, 0.0) for key in keys]
         return float(ca.Function("f", [self.symbols], [expr])(vector))
 
     def derivative(self, state: str) -> ca.SX:
@@ -97,8 +100,9 @@ def test_membrane_end_stops_and_isothermal_air() -> None:
 def test_elastance_chamber() -> None:
     chamber = Evaluated(ElastanceChamber)
     residual = chamber.scope.residuals[0]
-    value = chamber(residual, V=50.0, blood_p=0.0, activation=0.25, E_max=3.0, E_min=0.2, V0=5.0)
-    assert value == pytest.approx(-(0.2 + 2.8 * 0.25) * 45.0)
+    value = chamber(residual, V=50.0, blood_p=0.0, activation=0.25, E_max=3.0, E_min=0.2, V0=5.0,
+                    P_act=180.0, P_pas=-20.0)
+    assert value == pytest.approx(-((0.2 + 2.8 * 0.25) * 45.0 + 180.0 * 0.25 - 20.0 * 0.75))
 
 
 @pytest.fixture(scope="module")

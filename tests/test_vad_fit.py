@@ -3,11 +3,12 @@ the initial guess, and the stored parameter file is the fit's output format."""
 
 from __future__ import annotations
 
-import tomllib
+from pathlib import Path
 
 import pytest
 
 from hemofmu.model import load_model
+from hemofmu.parameters import check_entry, load_parameter_file
 from hemofmu.scenarios import UNITS
 from hemofmu.vad_fit import FITTED, fit_and_validate, parameter_file_text
 
@@ -24,9 +25,12 @@ def test_ipopt_fit_converges_and_improves(report: dict) -> None:
     assert report["target_stroke_volume_ml"] > 40.0
 
 
-def test_written_parameter_file_loads(report: dict, tmp_path) -> None:
-    data = tomllib.loads(parameter_file_text(report))
-    names = {f"VAD.chamber.{key}" for key in data["values"]["chamber"]}
-    assert names == set(FITTED)
-    model = load_model("polvad_elastance", folder=UNITS)
-    assert set(FITTED) <= set(model.dae.p_names)
+def test_written_parameter_file_passes_the_checks(report: dict, tmp_path: Path) -> None:
+    path = tmp_path / "POLVAD_elastance.toml"
+    path.write_text(parameter_file_text(report))
+    entries = load_parameter_file(path)
+    assert {f"VAD.{key}" for key in entries} == set(FITTED)
+    specs = load_model("polvad_elastance", folder=UNITS).dae.parameter_specs
+    for key, entry in entries.items():
+        check_entry(key, entry, specs[f"VAD.{key}"])
+        assert entry.value == pytest.approx(report["fitted"][key.removeprefix("chamber.")])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,8 +37,9 @@ class Scenario:
 
 
 def models_root() -> Path:
-    """The `models/` folder of this checkout."""
-    return Path(__file__).resolve().parents[2] / "models"
+    """The models folder: $HEMOFMU_MODELS if set, else `models/` of this checkout."""
+    configured = os.environ.get("HEMOFMU_MODELS")
+    return Path(configured) if configured else Path(__file__).resolve().parents[2] / "models"
 
 
 SCENARIOS, UNITS = "scenarios", "units"

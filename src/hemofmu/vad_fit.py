@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.components.vad import ElastanceChamber
 from hemofmu.dae import Dae
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import load_model
@@ -37,6 +38,7 @@ INITIAL_GUESS = (1.0, 0.05, 10.0, 150.0, -30.0)  # the fit's start, whatever the
 SETTLE = 12.0  # s on the mock loop before the beat that is fitted
 SAMPLE = 1e-3  # s
 OPEN_FLOW = 1e-3  # ml/s: a valve whose |flow| exceeds this is open
+MODE_NAMES = ("VAD.driver.systole", "VAD.inflow.open", "VAD.outflow.open")
 
 
 @dataclass(frozen=True)
@@ -45,7 +47,7 @@ class Beat:
 
     t: np.ndarray
     q_out: np.ndarray
-    modes: np.ndarray  # samples x (systole, inflow open, outflow open)
+    modes: np.ndarray  # samples x MODE_NAMES
     phase0: float
 
 
@@ -110,10 +112,13 @@ def fit(beat: Beat) -> tuple[dict[str, float], dict[str, float]]:
     x[phase] = beat.phase0
     q_out = dae.index("x", "VAD.outflow.q")
     errors, integrators = [], {}
+    order = [dae.index("m", name) for name in MODE_NAMES]
     for i, j in segments(beat):
+        modes = np.zeros(dae.m.numel())
+        modes[order] = beat.modes[i + 1]
         points = j - i
         integrators.setdefault(points, scaled_integrator(dae, points))
-        out = integrators[points](x0=x, p=ca.vertcat(p, u, ca.DM(beat.modes[i + 1]),
+        out = integrators[points](x0=x, p=ca.vertcat(p, u, ca.DM(modes),
                                                     beat.t[i], beat.t[j] - beat.t[i]))
         errors.append(out["xf"][q_out, :].T - ca.DM(beat.q_out[i + 1:j + 1]))
         x = out["xf"][:, -1]
@@ -164,7 +169,6 @@ def fit_and_validate() -> dict:
 
 
 ELASTANCE_FILE = "POLVAD_elastance.toml"
-UNITS_OF = {"E_max": "mmHg/ml", "E_min": "mmHg/ml", "V0": "ml", "P_act": "mmHg", "P_pas": "mmHg"}
 
 
 def parameter_file_text(report: dict) -> str:
@@ -175,7 +179,8 @@ def parameter_file_text(report: dict) -> str:
     lines = ["# The POLVAD's elastance chamber (method 1), \"POLVAD_elastance@LVAD\": values",
              "# fitted to the method-2 pump's output flow by `hemofmu fit-vad --write`.",
              'title = "POLVAD_elastance"', "", "[values.chamber]"]
-    lines += [f'{name} = {{ value = {value!r}, unit = "{UNITS_OF[name]}", source = "{source}" }}'
+    units = {spec.name: spec.unit for spec in ElastanceChamber.parameters}
+    lines += [f'{name} = {{ value = {value!r}, unit = "{units[name]}", source = "{source}" }}'
               for name, value in report["fitted"].items()]
     return "\n".join(lines) + "\n"
 
