@@ -17,7 +17,8 @@ from hemofmu.fmu_simulate import FmuRunner, result_from_fmpy
 from hemofmu.fmu_simulate import simulate_fmu as run_fmu
 from hemofmu.indices import summarize
 from hemofmu.model import load_model
-from hemofmu.simulate import PHASE_STATE, Experiment, simulate
+from hemofmu.runloop import PHASE_STATE
+from hemofmu.simulate import Experiment, simulate
 
 SCENARIOS = ("normal", "lhf", "rhf")
 DURATION = 8.0

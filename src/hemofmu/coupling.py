@@ -15,7 +15,7 @@ import numpy as np
 from hemofmu.fmu_simulate import FmuRunner, beats_from_phase
 from hemofmu.indices import summarize
 from hemofmu.result import Result
-from hemofmu.simulate import PHASE_STATE
+from hemofmu.runloop import PHASE_STATE
 
 PUMP_SIGNALS = ("Q_in", "Q_out", "V_vad", "phi_vad", "fill_vad", "full_fill_vad",
                 "full_empty_vad", "P_pn")

@@ -1,8 +1,9 @@
 """Running a scenario through its FMU with fmpy's low-level API (FMU2Slave).
 
-The master loop mirrors the reference solver's: communication steps of the output
-interval, shortened to land exactly on each beat end and on each scenario event (where
-the parameter is set through fmi2SetReal), and the same periodic-steady-state test.
+The master loop is hemofmu.runloop's, shared with the reference solver: communication steps
+of the output interval, shortened to land exactly on each beat end and on each scenario
+event (where the parameter is set through fmi2SetReal), and the same periodic-steady-state
+test.
 """
 
 from __future__ import annotations
@@ -17,16 +18,11 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from hemofmu.codegen.variables import fmi_name
+from hemofmu.dae import Dae
 from hemofmu.model import Model
-from hemofmu.periodic import (
-    HEART_RATE,
-    MAX_COMMON_BEATS,
-    PeriodicMonitor,
-    common_period_beats,
-    moving_states,
-)
 from hemofmu.result import Result
-from hemofmu.simulate import PHASE_STATE, Experiment
+from hemofmu.runloop import PHASE_STATE, run_loop
+from hemofmu.simulate import Experiment
 
 
 class FmuRunner:
@@ -70,59 +66,56 @@ class FmuRunner:
         shutil.rmtree(self.folder, ignore_errors=True)
 
 
+class FmuStepper:
+    """An FMU as a runloop Stepper: communication steps of the output interval, recorded."""
+
+    def __init__(self, runner: FmuRunner, dae: Dae, output_interval: float) -> None:
+        self.runner, self.dae, self.output_interval = runner, dae, output_interval
+        self.recorded = [*dae.y_names, *dae.x_names]
+        self.times, self.rows = [runner.time], [runner.get(self.recorded)]
+
+    @property
+    def t(self) -> float:
+        """Current time (s)."""
+        return self.runner.time
+
+    def states(self) -> np.ndarray:
+        """Current state vector (the last recorded row)."""
+        return self.rows[-1][len(self.dae.y_names):]
+
+    def advance(self, t_stop: float) -> None:
+        """Steps of about the output interval, landing exactly on t_stop."""
+        start = self.runner.time
+        count = max(1, round((t_stop - start) / self.output_interval))
+        for k in range(1, count + 1):
+            self.runner.step_to(t_stop if k == count else start + k * (t_stop - start) / count)
+            self.times.append(self.runner.time)
+            self.rows.append(self.runner.get(self.recorded))
+
+    def set_parameter(self, name: str, value: float) -> None:
+        """fmi2SetReal on the parameter's FMI name."""
+        self.runner.set(fmi_name(self.dae, name), value)
+
+
 def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
                  progress: Callable[[float], None] | None = None,
                  start_values: dict[str, float] | None = None) -> Result:
     """Simulate a scenario through its FMU; same Result layout as the reference solver."""
     dae = model.dae
     runner = FmuRunner(fmu, start_values=start_values)
-    recorded = [*dae.y_names, *dae.x_names]
-    rate_name = fmi_name(dae, dae.aliases.get(HEART_RATE, HEART_RATE))
-    pending = sorted(model.events + experiment.events, key=lambda e: e.time)
-    last_event = pending[-1].time if pending else 0.0
-    moving = moving_states(dae)
-    times, rows = [0.0], [runner.get(recorded)]
-    split = len(dae.y_names)
-    monitor = PeriodicMonitor(common_period_beats(dae, model.parameters),
-                              experiment.periodic_tolerance, experiment.min_beats, last_event,
-                              [rows[0][split:][moving]])
-    beats, periodic, applied = [0.0], False, []
-    parameters = model.parameters.copy()
     try:
-        while experiment.duration - runner.time > 1e-9:
-            phase = runner.get([PHASE_STATE])[0]
-            rate = runner.get([rate_name])[0] / 60.0
-            beat_end = runner.time + (np.floor(phase + 1e-9) + 1.0 - phase) / rate
-            next_event = pending[0].time if pending else np.inf
-            t_stop = min(beat_end, next_event, experiment.duration)
-            start = runner.time
-            count = max(1, round((t_stop - start) / experiment.output_interval))
-            for k in range(1, count + 1):
-                runner.step_to(t_stop if k == count else start + k * (t_stop - start) / count)
-                times.append(runner.time)
-                rows.append(runner.get(recorded))
-            while pending and pending[0].time <= runner.time + 1e-9:
-                event = pending.pop(0)
-                name = dae.aliases.get(event.name, event.name)
-                runner.set(fmi_name(dae, name), event.entry.value)
-                parameters[dae.index("p", name)] = event.entry.value
-                applied.append((runner.time, event.name, event.entry.value))
-            if abs(runner.time - beat_end) < 1e-9:
-                if progress is not None:
-                    progress(runner.time)
-                beats.append(runner.time)
-                monitor.period = common_period_beats(dae, parameters)
-                if monitor.settled(runner.time, rows[-1][split:][moving]):
-                    periodic = True
-                    if experiment.until_periodic:
-                        break
+        stepper = FmuStepper(runner, dae, experiment.output_interval)
+        outcome = run_loop(dae, model.parameters, stepper, experiment.duration,
+                           experiment.until_periodic,
+                           (experiment.periodic_tolerance, experiment.min_beats),
+                           model.events + experiment.events, progress)
     finally:
         runner.close()
-    data = np.array(rows)
-    signals = {name: data[:, k] for k, name in enumerate(recorded)}
-    units = {name: dae.units.get(name, "") for name in recorded}
-    return Result(np.array(times), signals, units, beats, periodic, monitor.change, 0, applied,
-                  monitor.period or MAX_COMMON_BEATS)
+    data = np.array(stepper.rows)
+    signals = {name: data[:, k] for k, name in enumerate(stepper.recorded)}
+    units = {name: dae.units.get(name, "") for name in stepper.recorded}
+    return Result(np.array(stepper.times), signals, units, outcome.beats, outcome.periodic,
+                  outcome.change, 0, outcome.applied, outcome.common_period)
 
 
 def beats_from_phase(t: np.ndarray, phase: np.ndarray) -> list[float]:

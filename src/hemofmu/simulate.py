@@ -9,7 +9,6 @@ result cannot chatter and does not depend on the output grid beyond the event to
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 from collections.abc import Callable, Iterator
@@ -21,17 +20,9 @@ import numpy as np
 
 from hemofmu.dae import Dae
 from hemofmu.model import Model
-from hemofmu.periodic import (
-    HEART_RATE,
-    MAX_COMMON_BEATS,
-    PeriodicMonitor,
-    common_period_beats,
-    moving_states,
-)
 from hemofmu.result import Result
+from hemofmu.runloop import LoopOutcome, run_loop
 from hemofmu.scenarios import Event
-
-PHASE_STATE = "pacemaker.phase"
 
 
 @dataclass(frozen=True)
@@ -240,21 +231,7 @@ def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol
     return s, located
 
 
-OPEN_LOOP_STRETCH = 1.0  # s: integration stretch of a unit without a heart (no beats)
-
-
-def _beat_end(dae: Dae, s: State) -> float:
-    """Time (s) at which the cardiac phase reaches its next whole beat (for an open-loop
-    unit without a pacemaker: the end of the next fixed stretch, which is not a beat)."""
-    if PHASE_STATE not in dae.x_names:
-        return math.inf
-    phase = s.x[dae.index("x", PHASE_STATE)]
-    rate = s.p[dae.index("p", HEART_RATE)] / 60.0
-    return s.t + (np.floor(phase + 1e-9) + 1.0 - phase) / rate
-
-
-def _to_result(dae: Dae, trace: Trace, beats: list[float], periodic: bool, change: float,
-               located: int, applied: list[tuple[float, str, float]]) -> Result:
+def _to_result(dae: Dae, trace: Trace, outcome: LoopOutcome, located: int) -> Result:
     n = len(trace.t)
     columns = [np.array(trace.t)[None, :], np.array(trace.x).T, np.array(trace.z).T,
                np.tile(np.array(dae.u_start, dtype=float)[:, None], (1, n)),
@@ -265,9 +242,42 @@ def _to_result(dae: Dae, trace: Trace, beats: list[float], periodic: bool, chang
     signals.update({name: columns[2][i] for i, name in enumerate(dae.z_names)})
     signals.update({name: columns[5][i] for i, name in enumerate(dae.m_names)})
     units = {name: dae.units.get(name, "") for name in signals}
-    return Result(np.array(trace.t), signals, units, beats, periodic, change, located, applied,
-                  (common_period_beats(dae, trace.p[-1]) or MAX_COMMON_BEATS)
-                  if PHASE_STATE in dae.x_names else 1)
+    return Result(np.array(trace.t), signals, units, outcome.beats, outcome.periodic,
+                  outcome.change, located, outcome.applied, outcome.common_period)
+
+
+class ReferenceStepper:
+    """The reference solver as a runloop Stepper: hybrid state, trace, events located."""
+
+    def __init__(self, solver: ReferenceSolver, state: State, experiment: Experiment) -> None:
+        self.solver, self.s, self.experiment = solver, state, experiment
+        self.trace = Trace()
+        self.trace.add(state.t, state.x, state.z, state.p, state.m)
+        self.located = 0
+
+    @property
+    def t(self) -> float:
+        """Current time (s)."""
+        return self.s.t
+
+    def states(self) -> np.ndarray:
+        """Current state vector."""
+        return self.s.x
+
+    def advance(self, t_stop: float) -> None:
+        """Integrate to t_stop with every mode switch located."""
+        self.s, count = _run_stretch(self.solver, self.s, t_stop, self.experiment.output_interval,
+                                     self.experiment.event_time_tolerance, self.trace)
+        self.located += count
+
+    def set_parameter(self, name: str, value: float) -> None:
+        """Change a parameter; the modes and algebraics are made consistent again."""
+        s = self.s
+        p = s.p.copy()
+        p[self.solver.dae.index("p", name)] = value
+        m, z = self.solver.consistent_modes(s.t, s.x, s.z, s.u, p, s.m)
+        self.s = State(s.t, s.x, z, s.u, p, m)
+        self.trace.add(s.t, s.x, z, p, m)
 
 
 def simulate(model: Model, experiment: Experiment,
@@ -279,39 +289,8 @@ def simulate(model: Model, experiment: Experiment,
     x0, z0 = (np.asarray(v).ravel() for v in dae.f_start(p))
     u = np.array(dae.u_start, dtype=float)
     m, z = solver.consistent_modes(0.0, x0, z0, u, p, np.zeros(dae.m.numel()))
-    s = State(0.0, x0, z, u, p, m)
-    trace = Trace()
-    trace.add(s.t, s.x, s.z, s.p, s.m)
-    pending = sorted(model.events + experiment.events, key=lambda e: e.time)
-    last_event = pending[-1].time if pending else 0.0
-    moving = moving_states(dae)
-    has_heart = PHASE_STATE in dae.x_names
-    monitor = PeriodicMonitor(common_period_beats(dae, p) if has_heart else None,
-                              experiment.periodic_tolerance, experiment.min_beats, last_event,
-                              [x0[moving]])
-    beats, periodic, located, applied = [0.0], False, 0, []
-    while experiment.duration - s.t > 1e-9:
-        beat_end = _beat_end(dae, s)
-        next_event = pending[0].time if pending else np.inf
-        t_stop = min(beat_end, next_event, experiment.duration, s.t + OPEN_LOOP_STRETCH)
-        s, count = _run_stretch(solver, s, t_stop, experiment.output_interval,
-                                experiment.event_time_tolerance, trace)
-        located += count
-        while pending and pending[0].time <= s.t + 1e-9:
-            event = pending.pop(0)
-            p = s.p.copy()
-            p[dae.index("p", event.name)] = event.entry.value
-            m, z = solver.consistent_modes(s.t, s.x, s.z, s.u, p, s.m)
-            s = State(s.t, s.x, z, s.u, p, m)
-            trace.add(s.t, s.x, s.z, s.p, s.m)
-            applied.append((s.t, event.name, event.entry.value))
-        if abs(s.t - beat_end) < 1e-9:
-            if progress is not None:
-                progress(s.t)
-            beats.append(s.t)
-            monitor.period = common_period_beats(dae, s.p) if has_heart else None
-            if monitor.settled(s.t, s.x[moving]):
-                periodic = True
-                if experiment.until_periodic:
-                    break
-    return _to_result(dae, trace, beats, periodic, monitor.change, located, applied)
+    stepper = ReferenceStepper(solver, State(0.0, x0, z, u, p, m), experiment)
+    outcome = run_loop(dae, p, stepper, experiment.duration, experiment.until_periodic,
+                       (experiment.periodic_tolerance, experiment.min_beats),
+                       model.events + experiment.events, progress)
+    return _to_result(dae, stepper.trace, outcome, stepper.located)

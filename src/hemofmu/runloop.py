@@ -1,0 +1,103 @@
+"""The master loop both solvers share: stretches up to each beat end and scenario event,
+parameter events applied, beats counted, periodic steady state tested.
+
+A solver plugs in as a `Stepper` (the reference solver in hemofmu.simulate, the FMU in
+hemofmu.fmu_simulate); the loop itself knows only the Dae.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from hemofmu.dae import Dae
+from hemofmu.periodic import (
+    HEART_RATE,
+    MAX_COMMON_BEATS,
+    PeriodicMonitor,
+    common_period_beats,
+    moving_states,
+)
+from hemofmu.scenarios import Event
+
+PHASE_STATE = "pacemaker.phase"
+OPEN_LOOP_STRETCH = 1.0  # s: longest stretch between checks (the stretch of a unit without a heart)
+
+
+class Stepper(Protocol):
+    """What the loop needs of a solver."""
+
+    @property
+    def t(self) -> float:
+        """Current time (s)."""
+
+    def states(self) -> np.ndarray:
+        """Current state vector x (Dae order)."""
+
+    def advance(self, t_stop: float) -> None:
+        """Integrate (and record) up to t_stop (s)."""
+
+    def set_parameter(self, name: str, value: float) -> None:
+        """Change one parameter (full name) at the current time."""
+
+
+@dataclass
+class LoopOutcome:
+    """Beat starts (s), steady-state facts and the parameter events applied."""
+
+    beats: list[float]
+    periodic: bool
+    change: float
+    common_period: int
+    applied: list[tuple[float, str, float]] = field(default_factory=list)
+
+
+def next_beat_end(dae: Dae, t: float, x: np.ndarray, p: np.ndarray) -> float:
+    """Time (s) at which the cardiac phase reaches its next whole beat (inf without a heart)."""
+    if PHASE_STATE not in dae.x_names:
+        return math.inf
+    phase = x[dae.index("x", PHASE_STATE)]
+    return t + (np.floor(phase + 1e-9) + 1.0 - phase) / (p[dae.index("p", HEART_RATE)] / 60.0)
+
+
+def run_loop(dae: Dae, parameters: np.ndarray, stepper: Stepper, duration: float,
+             until_periodic: bool, monitor_settings: tuple[float, int], events: tuple[Event, ...],
+             progress: Callable[[float], None] | None) -> LoopOutcome:
+    """Drive `stepper` to `duration` s (or to periodic steady state if `until_periodic`).
+
+    `monitor_settings` is (periodic tolerance, minimum beats).
+    """
+    p = parameters.copy()
+    has_heart = PHASE_STATE in dae.x_names
+    moving = moving_states(dae)
+    pending = sorted(events, key=lambda e: e.time)
+    monitor = PeriodicMonitor(common_period_beats(dae, p) if has_heart else None,
+                              monitor_settings[0], monitor_settings[1],
+                              pending[-1].time if pending else 0.0, [stepper.states()[moving]])
+    outcome = LoopOutcome([stepper.t], False, math.inf, 1)
+    while duration - stepper.t > 1e-9:
+        beat_end = next_beat_end(dae, stepper.t, stepper.states(), p)
+        next_event = pending[0].time if pending else math.inf
+        stepper.advance(min(beat_end, next_event, duration, stepper.t + OPEN_LOOP_STRETCH))
+        while pending and pending[0].time <= stepper.t + 1e-9:
+            event = pending.pop(0)
+            name = dae.aliases.get(event.name, event.name)
+            p[dae.index("p", name)] = event.entry.value
+            stepper.set_parameter(name, event.entry.value)
+            outcome.applied.append((stepper.t, event.name, event.entry.value))
+        if abs(stepper.t - beat_end) < 1e-9:
+            if progress is not None:
+                progress(stepper.t)
+            outcome.beats.append(stepper.t)
+            monitor.period = common_period_beats(dae, p)
+            if monitor.settled(stepper.t, stepper.states()[moving]):
+                outcome.periodic = True
+                if until_periodic:
+                    break
+    outcome.change = monitor.change
+    outcome.common_period = (monitor.period or MAX_COMMON_BEATS) if has_heart else 1
+    return outcome
