@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 
 from hemofmu.components.base import ParameterSpec, Scope, Variable
@@ -108,6 +110,67 @@ def _start_state(scopes: list[Scope], x: ca.SX, blood_volume: ca.SX) -> ca.SX:
     return starts + weights * deficit / ca.sum1(weights)
 
 
+def _parameters(scopes: list[Scope]) -> tuple[dict[str, ParameterSpec], ca.SX, ca.SX | None]:
+    """Parameter specs by full name, the parameter vector, and the blood-volume symbol (None
+    for a model without compliances to share a blood-volume correction)."""
+    specs = {f"{s.path}.{spec.name}": spec for s in scopes for spec in s.parameter_specs}
+    symbols = [sym for s in scopes for sym in s.parameters.values()]
+    if not any(s.fill_weights for s in scopes):
+        return specs, ca.vertcat(*symbols), None
+    blood_volume = ca.SX.sym(BLOOD_VOLUME.name)
+    specs[BLOOD_VOLUME.name] = BLOOD_VOLUME
+    return specs, ca.vertcat(*symbols, blood_volume), blood_volume
+
+
+def _signal_resolver(netlist: Netlist, targets: list[ca.SX],
+                     values: list[ca.SX]) -> Callable[[ca.SX], ca.SX]:
+    """A function replacing connected signal inputs by their sources, chains included."""
+    def connect(expr: ca.SX) -> ca.SX:
+        for _ in range(len(targets) + 1):
+            if not targets or not ca.depends_on(expr, ca.vertcat(*targets)):
+                return expr
+            expr = ca.substitute(expr, ca.vertcat(*targets), ca.vertcat(*values))
+        raise InputError(netlist.source, "signals", "signal connections form a loop")
+    return connect
+
+
+def _outputs(netlist: Netlist, scopes: list[Scope], states: list[Variable],
+             algebraics: list[Variable], units: dict[str, str]) -> tuple[list[str], list[ca.SX]]:
+    """Named outputs: the netlist's symbols, the components' outputs, V_total (units added)."""
+    named = {v.name: v.symbol for v in states + algebraics}
+    named.update({name: expr for s in scopes for name, expr, _ in s.outputs})
+    units.update({name: unit for s in scopes for name, _, unit in s.outputs})
+    names, exprs = [], []
+    for symbol, path in netlist.outputs.items():
+        if path not in named:
+            raise InputError(netlist.source, f"outputs.{symbol}", f"no variable named {path!r}")
+        names.append(symbol)
+        exprs.append(named[path])
+        units[symbol] = units[path]
+    state_names = {v.name for v in states}
+    for s in scopes:
+        for name, expr, _ in s.outputs:
+            if name in state_names:
+                raise InputError(netlist.source, name, "a component output has the name of a "
+                                 "state (states are recorded already)")
+            names.append(name)
+            exprs.append(expr)
+    names.append("V_total")
+    exprs.append(sum((v for s in scopes for v in s.blood_volume), ca.SX(0)))
+    units["V_total"] = "ml"
+    return names, exprs
+
+
+def _check_aliases(netlist: Netlist, specs: dict[str, ParameterSpec], taken: set[str]) -> None:
+    """Every alias names a parameter and is not itself a name of the model."""
+    for alias, target in netlist.aliases.items():
+        if target not in specs:
+            raise InputError(netlist.source, f"aliases.{alias}", f"no parameter {target!r}")
+        if alias in taken:
+            raise InputError(netlist.source, f"aliases.{alias}", "the name is already a "
+                             "variable of the model")
+
+
 def flatten(netlist: Netlist) -> Dae:
     """Build the flat hybrid DAE of a netlist: the one place where equations are gathered."""
     time = ca.SX.sym("time")
@@ -117,78 +180,37 @@ def flatten(netlist: Netlist) -> Dae:
     modes = [v for s in scopes for v in s.modes]
     x = ca.vertcat(*[v.symbol for v in states])
     z_all = ca.vertcat(*[v.symbol for v in algebraics])
-    m = ca.vertcat(*[v.symbol for v in modes])
     targets, values, open_inputs = _signal_substitution(netlist, scopes)
-    u = ca.vertcat(*[v.symbol for v in open_inputs])
-    specs = {f"{s.path}.{spec.name}": spec for s in scopes for spec in s.parameter_specs}
-    p_syms = [sym for s in scopes for sym in s.parameters.values()]
-    distributes = any(s.fill_weights for s in scopes)
-    blood_volume = ca.SX.sym(BLOOD_VOLUME.name)
-    if distributes:
-        specs[BLOOD_VOLUME.name] = BLOOD_VOLUME
-        p_syms.append(blood_volume)
-    p = ca.vertcat(*p_syms)
-
-    def connect_signals(expr: ca.SX) -> ca.SX:
-        for _ in range(len(targets) + 1):
-            if not targets or not ca.depends_on(expr, ca.vertcat(*targets)):
-                return expr
-            expr = ca.substitute(expr, ca.vertcat(*targets), ca.vertcat(*values))
-        raise InputError(netlist.source, "signals", "signal connections form a loop")
-
+    connect_signals = _signal_resolver(netlist, targets, values)
+    specs, p, blood_volume = _parameters(scopes)
     residuals = [r for s in scopes for r in s.residuals] + _node_equations(netlist, scopes)
     if len(residuals) != z_all.numel():
         raise InputError(netlist.source, "-", f"{len(residuals)} algebraic equations for "
                          f"{z_all.numel()} algebraic variables")
-    residuals = [connect_signals(r) for r in residuals]
-    torn = tear(residuals, z_all, [v.is_port for v in algebraics])
-    z = ca.vertcat(*[z_all[j] for j in torn.kept])
+    torn = tear([connect_signals(r) for r in residuals], z_all, [v.is_port for v in algebraics])
     eliminated = ca.vertcat(*[torn.eliminated[j] for j in sorted(torn.eliminated)])
     eliminated_syms = ca.vertcat(*[z_all[j] for j in sorted(torn.eliminated)])
 
     def resolve(expr: ca.SX) -> ca.SX:
         return ca.substitute(connect_signals(expr), eliminated_syms, eliminated)
 
-    named = {v.name: v.symbol for v in states + algebraics}
-    named.update({name: expr for s in scopes for name, expr, _ in s.outputs})
     units = {v.name: v.unit for v in states + algebraics + modes + open_inputs}
-    units.update({name: unit for s in scopes for name, _, unit in s.outputs})
-    y_names, y_exprs = [], []
-    for symbol, path in netlist.outputs.items():
-        if path not in named:
-            raise InputError(netlist.source, f"outputs.{symbol}", f"no variable named {path!r}")
-        y_names.append(symbol)
-        y_exprs.append(named[path])
-        units[symbol] = units[path]
-    state_names = {v.name for v in states}
-    for s in scopes:
-        for name, expr, _ in s.outputs:
-            if name in state_names:
-                raise InputError(netlist.source, name, "a component output has the name of a "
-                                 "state (states are recorded already)")
-            y_names.append(name)
-            y_exprs.append(expr)
-    y_names.append("V_total")
-    y_exprs.append(sum((v for s in scopes for v in s.blood_volume), ca.SX(0)))
-    units["V_total"] = "ml"
+    y_names, y_exprs = _outputs(netlist, scopes, states, algebraics, units)
     input_names, input_starts = _input_names(netlist, open_inputs)
-    taken = set(y_names) | {v.name for v in states} | set(specs) | set(input_names)
-    for alias, target in netlist.aliases.items():
-        if target not in specs:
-            raise InputError(netlist.source, f"aliases.{alias}", f"no parameter {target!r}")
-        if alias in taken:
-            raise InputError(netlist.source, f"aliases.{alias}", "the name is already a "
-                             "variable of the model")
+    _check_aliases(netlist, specs,
+                   set(y_names) | {v.name for v in states} | set(specs) | set(input_names))
     units.update({name: spec.unit for name, spec in specs.items()})
     units.update({name: var.unit for name, var in zip(input_names, open_inputs, strict=True)})
     return Dae(
-        t=time, x=x, z=z, u=u, p=p, m=m,
+        t=time, x=x, z=ca.vertcat(*[z_all[j] for j in torn.kept]),
+        u=ca.vertcat(*[v.symbol for v in open_inputs]), p=p,
+        m=ca.vertcat(*[v.symbol for v in modes]),
         ode=resolve(ca.vertcat(*[d for s in scopes for d in s.derivatives])),
         alg=resolve(ca.vertcat(*torn.residuals)),
         guard=resolve(ca.vertcat(*[g for s in scopes for g in s.guards])),
         y=resolve(ca.vertcat(*y_exprs)),
-        x0=_start_state(scopes, x, blood_volume) if distributes else
-        ca.vertcat(*[v.start for v in states]),
+        x0=(_start_state(scopes, x, blood_volume) if blood_volume is not None
+            else ca.vertcat(*[v.start for v in states])),
         z0=ca.DM([algebraics[j].start for j in torn.kept]),
         x_names=tuple(v.name for v in states),
         z_names=tuple(algebraics[j].name for j in torn.kept),
