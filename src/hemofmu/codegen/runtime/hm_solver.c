@@ -22,8 +22,27 @@ static const double RADAU_C[HM_NSTAGE] = HM_RADAU_C;
 /* the predictor and the dense output below are the 2-stage collocation polynomial */
 typedef char hm_two_stages[HM_NSTAGE == 2 ? 1 : -1];
 
-/* ---- dense LU with partial pivoting, column-major ---- */
-static int lu_factor(int n, double *a, int *piv) {
+/* ---- LU with partial pivoting, column-major, skipping the zeros of sparse matrices ---- */
+typedef struct {
+    int *l_start, *l_row, *u_start, *u_row;
+} lu_pattern;
+
+static void record_pattern(int n, const double *a, lu_pattern pat) {
+    int nl = 0, nu = 0;
+    for (int k = 0; k < n; k++) {
+        pat.l_start[k] = nl;
+        pat.u_start[k] = nu;
+        for (int i = k + 1; i < n; i++)
+            if (a[i + k * n] != 0.0) pat.l_row[nl++] = i;
+        for (int i = 0; i < k; i++)
+            if (a[i + k * n] != 0.0) pat.u_row[nu++] = i;
+    }
+    pat.l_start[n] = nl;
+    pat.u_start[n] = nu;
+}
+
+static int lu_factor(int n, double *a, int *piv, lu_pattern pat) {
+    int *rows = pat.l_row;  /* scratch for the current column's nonzero rows */
     for (int k = 0; k < n; k++) {
         int p = k;
         double best = fabs(a[k + k * n]);
@@ -36,24 +55,34 @@ static int lu_factor(int n, double *a, int *piv) {
                 double tmp = a[k + j * n]; a[k + j * n] = a[p + j * n]; a[p + j * n] = tmp;
             }
         double inv = 1.0 / a[k + k * n];
-        for (int i = k + 1; i < n; i++) a[i + k * n] *= inv;
+        int count = 0;
+        for (int i = k + 1; i < n; i++)
+            if (a[i + k * n] != 0.0) { a[i + k * n] *= inv; rows[count++] = i; }
         for (int j = k + 1; j < n; j++) {
             double f = a[k + j * n];
             if (f != 0.0)
-                for (int i = k + 1; i < n; i++) a[i + j * n] -= a[i + k * n] * f;
+                for (int q = 0; q < count; q++) a[rows[q] + j * n] -= a[rows[q] + k * n] * f;
         }
     }
+    record_pattern(n, a, pat);
     return HM_OK;
 }
 
-static void lu_solve(int n, const double *a, const int *piv, double *b) {
+static void lu_solve(int n, const double *a, const int *piv, lu_pattern pat, double *b) {
     for (int k = 0; k < n; k++)  /* rows were swapped whole: permute b first (LAPACK getrs) */
         if (piv[k] != k) { double tmp = b[k]; b[k] = b[piv[k]]; b[piv[k]] = tmp; }
-    for (int k = 0; k < n; k++)
-        for (int i = k + 1; i < n; i++) b[i] -= a[i + k * n] * b[k];
+    for (int k = 0; k < n; k++) {
+        double bk = b[k];
+        if (bk != 0.0)
+            for (int q = pat.l_start[k]; q < pat.l_start[k + 1]; q++)
+                b[pat.l_row[q]] -= a[pat.l_row[q] + k * n] * bk;
+    }
     for (int k = n - 1; k >= 0; k--) {
         b[k] /= a[k + k * n];
-        for (int i = 0; i < k; i++) b[i] -= a[i + k * n] * b[k];
+        double bk = b[k];
+        if (bk != 0.0)
+            for (int q = pat.u_start[k]; q < pat.u_start[k + 1]; q++)
+                b[pat.u_row[q]] -= a[pat.u_row[q] + k * n] * bk;
     }
 }
 
@@ -81,12 +110,14 @@ static double scaled_norm(int n, const double *dx, const double *x, double tol) 
 int hm_solve_z(hm_instance *inst) {
     hm_data *d = &inst->d;
     double r[HM_ARR(HM_NZ)], jac[HM_ARR(HM_NZ * HM_NZ)];
-    int piv[HM_ARR(HM_NZ)];
+    int piv[HM_ARR(HM_NZ)], l_start[HM_NZ + 1], u_start[HM_NZ + 1];
+    int l_row[HM_ARR(HM_NZ * HM_NZ)], u_row[HM_ARR(HM_NZ * HM_NZ)];
+    lu_pattern pat = {l_start, l_row, u_start, u_row};
     if (HM_NZ == 0) return HM_OK;
     for (int it = 0; it < 50; it++) {
         call_model(inst, hm_alg, d->t, d->x, d->z, r, jac);
-        if (lu_factor(HM_NZ, jac, piv) != HM_OK) break;
-        lu_solve(HM_NZ, jac, piv, r);
+        if (lu_factor(HM_NZ, jac, piv, pat) != HM_OK) break;
+        lu_solve(HM_NZ, jac, piv, pat, r);
         for (int i = 0; i < HM_NZ; i++) d->z[i] -= r[i];
         if (scaled_norm(HM_NZ, r, d->z, 1e-3 * d->tolerance) < 1.0) return HM_OK;
     }
@@ -145,6 +176,11 @@ int hm_refresh(hm_instance *inst) {
 }
 
 /* ---- one Radau IIA step of length h from d->(t, x, z); stages into inst->stage_w ---- */
+static lu_pattern stage_pattern(hm_data *d) {
+    lu_pattern pat = {d->l_start, d->l_row, d->u_start, d->u_row};
+    return pat;
+}
+
 static int factor_stage_jacobian(hm_instance *inst, double h) {
     hm_data *d = &inst->d;
     inst->arg[0] = inst->stage_w; inst->arg[1] = &d->t; inst->arg[2] = &h; inst->arg[3] = d->x;
@@ -152,7 +188,7 @@ static int factor_stage_jacobian(hm_instance *inst, double h) {
     inst->res[0] = d->lu;
     hm_stage_jac(inst->arg, inst->res, inst->iw, inst->w, 0);
     d->counters[2] += 1.0;
-    d->lu_valid = lu_factor(HM_NW, d->lu, d->piv) == HM_OK;
+    d->lu_valid = lu_factor(HM_NW, d->lu, d->piv, stage_pattern(d)) == HM_OK;
     d->lu_h = h;
     memcpy(d->lu_m, d->m, sizeof d->lu_m);
     return d->lu_valid ? HM_OK : HM_FAIL;
@@ -182,7 +218,7 @@ static int newton_stages(hm_instance *inst, double h) {
         inst->arg[4] = d->u; inst->arg[5] = d->p; inst->arg[6] = d->m;
         inst->res[0] = r;
         hm_stage(inst->arg, inst->res, inst->iw, inst->w, 0);
-        lu_solve(HM_NW, d->lu, d->piv, r);
+        lu_solve(HM_NW, d->lu, d->piv, stage_pattern(d), r);
         for (int i = 0; i < HM_NW; i++) w[i] -= r[i];
         d->counters[1] += 1.0;
         double err = scaled_norm(HM_NW, r, w, d->tolerance);
