@@ -30,6 +30,9 @@ CASES = {
     "alias that is already a variable": ("circulation.toml", 'R_ven = "CC.R_ven"',
                                          'R_ven = "CC.R_ven"\nP_lv = "CC.R_ex"', "normal",
                                          "aliases.P_lv"),
+    "systole longer than the beat": ("scenarios/normal.toml", "duration = 120.0",
+                                     'duration = 120.0\n[overrides]\n"pacemaker.Tsys0" = '
+                                     '{ value = 2.0, unit = "s" }', "normal", "pacemaker"),
     "block ports not a table": ("circulation.toml",
                                 'ports = { inlet = "veins.port", outlet = '
                                 '"venous_resistance.outlet" }',

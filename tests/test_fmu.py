@@ -173,6 +173,7 @@ def test_heart_failure_switched_on_mid_run_lowers_pressure(fmus: dict[str, Path]
 @pytest.mark.parametrize(("name", "value"), [
     ("HR", float("nan")), ("HR", 0.0), ("HR", 301.0), ("SAC.arterial_line.R", -1.0),
     ("SAC.arteries.C", 0.0), ("Emax_lv", float("inf")),
+    ("pacemaker.ksys", 3.0),  # systole would be negative: a parameter constraint
 ])
 def test_bad_values_are_rejected_and_the_instance_keeps_working(
         fmus: dict[str, Path], name: str, value: float) -> None:

@@ -13,10 +13,11 @@ a step and locates the zero of the guard treats every switch as an event.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import casadi as ca
+import numpy as np
 
 from hemofmu.components.base import ParameterSpec
 
@@ -47,6 +48,8 @@ class Dae:
     parameter_specs: dict[str, ParameterSpec]
     aliases: dict[str, str]
     u_start: tuple[float, ...] = ()
+    constraint: ca.SX = field(default_factory=lambda: ca.SX(0, 1))  # each > 0, of p only
+    constraint_messages: tuple[str, ...] = ()
 
     @property
     def inputs(self) -> list[ca.SX]:
@@ -71,6 +74,19 @@ class Dae:
     def f_output(self) -> ca.Function:
         """(t, x, z, u, p, m) -> named outputs y."""
         return self.function("output", [self.y], ["y"])
+
+    @cached_property
+    def f_constraint(self) -> ca.Function:
+        """p -> parameter constraints, each required > 0."""
+        return ca.Function("constraint", [self.p], [self.constraint], ["p"], ["g"])
+
+    def violated(self, values: np.ndarray) -> str | None:
+        """The message of the first parameter constraint `values` break, else None."""
+        if not self.constraint_messages:
+            return None
+        g = np.asarray(self.f_constraint(values)).ravel()
+        bad = np.flatnonzero(~(g > 0.0))
+        return self.constraint_messages[bad[0]] if bad.size else None
 
     @cached_property
     def f_start(self) -> ca.Function:

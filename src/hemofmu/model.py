@@ -40,6 +40,9 @@ class Model:
         values = self.parameters.copy()
         for name, value in changes.items():
             values[checked_index(self.dae, name, value, "Model.with_values")] = value
+        problem = self.dae.violated(values)
+        if problem:
+            raise InputError("Model.with_values", ", ".join(changes), problem)
         return Model(self.scenario, self.dae, values)
 
     @property
@@ -81,4 +84,9 @@ def load_model(scenario_name: str, root: Path | None = None, folder: str = SCENA
                              "(set it in the scenario's overrides)")
         check_entry(event.name, event.entry, dae.parameter_specs[name])
     vector = np.array([values[name] for name in dae.p_names])
+    problem = dae.violated(vector)
+    if problem:
+        files = ", ".join(f.name for f in scenario.parameter_files)
+        raise InputError(str(scenario.path), problem.split(":")[0],
+                         f"{problem} (values from {files} and the scenario's overrides)")
     return Model(scenario, dae, vector)

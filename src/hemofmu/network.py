@@ -222,4 +222,6 @@ def flatten(netlist: Netlist) -> Dae:
         units=units,
         parameter_specs=specs,
         aliases=dict(netlist.aliases),
+        constraint=ca.vertcat(*[g for s in scopes for g, _ in s.constraints]),
+        constraint_messages=tuple(msg for s in scopes for _, msg in s.constraints),
     )

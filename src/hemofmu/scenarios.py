@@ -34,6 +34,7 @@ class Scenario:
     duration: float
     overrides: dict[str, Entry] = field(default_factory=dict)
     events: tuple[Event, ...] = ()
+    path: Path | None = None
 
 
 def models_root() -> Path:
@@ -119,4 +120,5 @@ def load_scenario(name: str, root: Path | None = None, folder: str = SCENARIOS,
         duration=float(duration),
         overrides=overrides,
         events=tuple(sorted(events, key=lambda e: e.time)),
+        path=path,
     )

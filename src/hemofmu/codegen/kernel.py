@@ -5,6 +5,7 @@ no solver machinery; the hand-written runtime (runtime/*.c) does Newton, LU, the
 IIA step and event location on top of them.
 
     hm_start(p)                       -> x0, z0
+    hm_constraint(p)                  -> parameter constraints, each required > 0
     hm_dae(t, x, z, u, p, m)          -> ode, alg
     hm_alg(t, x, z, u, p, m)          -> alg, d alg / d z (dense)
     hm_guard(t, x, z, u, p, m)        -> g
@@ -70,6 +71,7 @@ def kernel_functions(dae: Dae) -> list[ca.Function]:
     """Every function the runtime calls, named as the C symbols it expects."""
     return [
         ca.Function("hm_start", [dae.p], [dae.x0, ca.SX(dae.z0)], ["p"], ["x0", "z0"]),
+        ca.Function("hm_constraint", [dae.p], [dae.constraint], ["p"], ["g"]),
         dae.function("hm_dae", [dae.ode, dae.alg], ["ode", "alg"]),
         dae.function("hm_alg", [dae.alg, ca.densify(ca.jacobian(dae.alg, dae.z))],
                      ["alg", "J"]),

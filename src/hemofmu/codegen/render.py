@@ -73,7 +73,8 @@ def _c_double(value: float) -> str:
 
 
 def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
-                 fmi_types: tuple[str, ...], radau_c: tuple[float, ...]) -> str:
+                 fmi_types: tuple[str, ...], radau_c: tuple[float, ...],
+                 constraints: tuple[str, ...]) -> str:
     """hm_model.h: sizes, value-reference blocks, parameter metadata, GUID, method nodes."""
     first = offsets(table)
     params = [v for v in table if v.kind == "parameter"]
@@ -102,5 +103,8 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
                                                 for v in params]),
               _c_array("double", "HM_U_START", [_c_double(v.start) for v in inputs]),
               _c_array("char *const", "HM_VR_NAMES", names),
+              f"#define HM_NCONSTRAINT {len(constraints)}",
+              _c_array("char *const", "HM_CONSTRAINT_MSGS",
+                       ['"' + m.replace('"', "'") + '"' for m in constraints]),
               "#endif", ""]
     return "\n".join(lines)

@@ -70,6 +70,11 @@ class Scope:
     outputs: list[tuple[str, ca.SX, str]] = field(default_factory=list)
     blood_volume: list[ca.SX] = field(default_factory=list)
     fill_weights: list[tuple[int, ca.SX]] = field(default_factory=list)
+    constraints: list[tuple[ca.SX, str]] = field(default_factory=list)
+
+    def constraint(self, expr: ca.SX, message: str) -> None:
+        """Require expr(parameters) > 0 (checked on load and by the FMU's fmi2SetReal)."""
+        self.constraints.append((expr, f"{self.path}: {message}"))
 
     def _name(self, local: str) -> str:
         return f"{self.path}.{local}"

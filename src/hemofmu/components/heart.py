@@ -39,6 +39,9 @@ class Pacemaker(Component):
         period = 60.0 / p["HR"]
         beat_time = (phase - ca.floor(phase)) * period
         t_sys = p["Tsys0"] - p["ksys"] / period
+        c.constraint(t_sys, "systole T_sys = Tsys0 - ksys/T must be > 0")
+        c.constraint(period - t_sys, "systole T_sys = Tsys0 - ksys/T must be shorter than the "
+                                     "beat T = 60/HR")
         activation = ca.if_else(beat_time < t_sys, ca.sin(ca.pi * beat_time / t_sys) ** 2, 0.0)
         c.signal_out("activation", activation)
         c.signal_out("phase", phase)

@@ -215,9 +215,21 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                        const fmi2Real value[]) {
     hm_instance *inst = c;
     if (!allowed(inst, "fmi2SetReal", S_INSTANTIATED | S_INIT | S_RUNNING)) return fmi2Error;
-    for (size_t i = 0; i < n; i++)
+    double trial[HM_ARR(HM_NP)], g[HM_ARR(HM_NCONSTRAINT)];
+    memcpy(trial, inst->d.p, sizeof trial);
+    for (size_t i = 0; i < n; i++) {
         if (check_value(inst, vr[i], value[i]) != HM_OK) {
             logmsg(inst, fmi2Error, "logStatusError", "%s", inst->msg);
+            return fmi2Error;  /* nothing was changed */
+        }
+        if (vr[i] < HM_VR_STEP) trial[vr[i] - HM_VR_P] = value[i];
+    }
+    inst->arg[0] = trial;
+    inst->res[0] = g;
+    hm_constraint(inst->arg, inst->res, inst->iw, inst->w, 0);
+    for (int k = 0; k < HM_NCONSTRAINT; k++)
+        if (!(g[k] > 0.0)) {
+            logmsg(inst, fmi2Error, "logStatusError", "fmi2SetReal: %s", HM_CONSTRAINT_MSGS[k]);
             return fmi2Error;  /* nothing was changed */
         }
     for (size_t i = 0; i < n; i++) {
