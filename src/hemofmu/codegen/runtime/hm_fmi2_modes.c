@@ -79,14 +79,12 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     hm_instance *inst = c;
     if (!allowed(inst, "fmi2NewDiscreteStates", S_EVENT)) return fmi2Error;
-    double before[HM_ARR(HM_NM)];
-    memcpy(before, inst->d.m, sizeof before);
     inst->d.dirty = 1;
     if (hm_refresh(inst) != HM_OK) return fail(inst, fmi2Error);
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = memcmp(before, inst->d.m, sizeof before) != 0;
+    info->valuesOfContinuousStatesChanged = fmi2False;  /* modes toggle; x is never reset */
     info->nextEventTimeDefined = fmi2False;
     info->nextEventTime = 0.0;
     return fmi2OK;
