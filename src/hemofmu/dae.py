@@ -76,6 +76,19 @@ class Dae:
         return self.function("output", [self.y], ["y"])
 
     @cached_property
+    def phase_names(self) -> tuple[str, ...]:
+        """The rhythm states (beats): the heart's phase and asynchronous pumps' phases."""
+        return tuple(name for name in self.x_names if name.endswith(".phase"))
+
+    @cached_property
+    def f_phase_rates(self) -> ca.Function:
+        """p -> d(phase)/dt (beats/s) of each phase state, taken from the model's ode."""
+        rows = ca.vertcat(*[self.ode[self.x_names.index(n)] for n in self.phase_names])
+        if ca.depends_on(rows, ca.vertcat(self.x, self.z, self.u, self.m, self.t)):
+            raise ValueError("a phase rate depends on more than the parameters")
+        return ca.Function("phase_rates", [self.p], [rows], ["p"], ["rates"])
+
+    @cached_property
     def f_constraint(self) -> ca.Function:
         """p -> parameter constraints, each required > 0."""
         return ca.Function("constraint", [self.p], [self.constraint], ["p"], ["g"])

@@ -20,6 +20,7 @@ from fmpy.fmi2 import FMU2Slave
 from hemofmu.codegen.variables import fmi_name
 from hemofmu.dae import Dae
 from hemofmu.model import Model
+from hemofmu.periodic import whole_beat_starts
 from hemofmu.result import Result
 from hemofmu.runloop import PHASE_STATE, run_loop
 from hemofmu.simulate import Experiment
@@ -120,8 +121,7 @@ def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
 
 def beats_from_phase(t: np.ndarray, phase: np.ndarray) -> list[float]:
     """Beat start times (s): samples where the cardiac phase passes a whole number."""
-    whole = np.floor(phase + 1e-9)
-    return [float(t[0])] + [float(t[k]) for k in range(1, len(t)) if whole[k] > whole[k - 1]]
+    return [float(t[0])] + [float(t[k]) for k in whole_beat_starts(phase)]
 
 
 def result_from_fmpy(samples: np.ndarray, dae_units: dict[str, str]) -> Result:

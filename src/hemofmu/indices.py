@@ -7,6 +7,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from hemofmu.periodic import whole_beat_starts
 from hemofmu.result import Result
 
 ML_S_TO_L_MIN = 60.0 / 1000.0
@@ -94,9 +95,7 @@ BEAT_INDICES: dict[str, tuple[str | tuple[str, ...], BeatStat]] = {
 
 def pump_beats(phase: np.ndarray) -> list[np.ndarray]:
     """Index ranges of the complete pump beats in a window (the pump phase in beats)."""
-    whole = np.floor(phase + 1e-9)
-    starts = np.flatnonzero(np.diff(whole) > 0) + 1
-    return [np.arange(a, b + 1) for a, b in itertools.pairwise(starts)]
+    return [np.arange(a, b + 1) for a, b in itertools.pairwise(whole_beat_starts(phase))]
 
 
 def pump_stroke_volume(t: np.ndarray, flow: np.ndarray, phase: np.ndarray) -> float:

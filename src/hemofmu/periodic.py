@@ -15,9 +15,20 @@ import numpy as np
 
 from hemofmu.dae import Dae
 
-HEART_RATE = "HR"
-PUMP_RATE_SUFFIX = ".driver.BPM"  # asynchronous pump drivers (PneumaticDriver)
+PHASE_STATE = "pacemaker.phase"  # the heart's rhythm; other `*.phase` states are pumps'
 MAX_COMMON_BEATS = 40
+
+
+def whole_beat_starts(phase: np.ndarray) -> np.ndarray:
+    """Indices of the samples where a phase (beats) passes a whole number."""
+    whole = np.floor(phase + 1e-9)
+    return np.flatnonzero(np.diff(whole) > 0) + 1
+
+
+def phase_rates(dae: Dae, p: np.ndarray) -> dict[str, float]:
+    """Rate (beats/s) of every phase state, from the model's own equations."""
+    rates = np.asarray(dae.f_phase_rates(p)).ravel()
+    return dict(zip(dae.phase_names, rates, strict=True))
 
 
 def common_period_beats(dae: Dae, p: np.ndarray) -> int | None:
@@ -26,12 +37,12 @@ def common_period_beats(dae: Dae, p: np.ndarray) -> int | None:
     1 without an asynchronous pump; None when that takes more than MAX_COMMON_BEATS beats
     (the run is then quasi-periodic and cannot reach an exact periodic steady state).
     """
-    heart = Fraction(round(p[dae.index("p", HEART_RATE)] * 100), 100)
+    rates = {name: Fraction(round(rate * 6000), 6000) for name, rate in phase_rates(dae, p).items()}
+    heart = rates.pop(PHASE_STATE)
     beats = 1
-    for name in dae.p_names:
-        if name.endswith(PUMP_RATE_SUFFIX):
-            ratio = Fraction(round(p[dae.index("p", name)] * 100), 100) / heart
-            beats = beats * ratio.denominator // gcd(beats, ratio.denominator)
+    for rate in rates.values():
+        ratio = rate / heart  # pump beats per heart beat
+        beats = beats * ratio.denominator // gcd(beats, ratio.denominator)
     return beats if beats <= MAX_COMMON_BEATS else None
 
 

@@ -16,15 +16,16 @@ import numpy as np
 
 from hemofmu.dae import Dae
 from hemofmu.periodic import (
-    HEART_RATE,
     MAX_COMMON_BEATS,
+    PHASE_STATE,
     PeriodicMonitor,
     common_period_beats,
     moving_states,
+    phase_rates,
 )
 from hemofmu.scenarios import Event
 
-PHASE_STATE = "pacemaker.phase"
+__all__ = ["PHASE_STATE", "LoopOutcome", "Stepper", "next_beat_end", "run_loop"]
 OPEN_LOOP_STRETCH = 1.0  # s: longest stretch between checks (the stretch of a unit without a heart)
 
 
@@ -61,7 +62,7 @@ def next_beat_end(dae: Dae, t: float, x: np.ndarray, p: np.ndarray) -> float:
     if PHASE_STATE not in dae.x_names:
         return math.inf
     phase = x[dae.index("x", PHASE_STATE)]
-    return t + (np.floor(phase + 1e-9) + 1.0 - phase) / (p[dae.index("p", HEART_RATE)] / 60.0)
+    return t + (np.floor(phase + 1e-9) + 1.0 - phase) / phase_rates(dae, p)[PHASE_STATE]
 
 
 def run_loop(dae: Dae, parameters: np.ndarray, stepper: Stepper, duration: float,

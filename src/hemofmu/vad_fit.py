@@ -28,6 +28,7 @@ from hemofmu.components.vad import ElastanceChamber
 from hemofmu.dae import Dae
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import load_model
+from hemofmu.periodic import whole_beat_starts
 from hemofmu.scenarios import UNITS
 
 MOCK_LOOP = {"P_in": 15.0, "P_out": 80.0}  # mmHg: left atrium and aorta of the mock loop
@@ -68,9 +69,7 @@ def run_unit(unit: str, values: dict[str, float], seconds: float) -> dict[str, n
 
 def last_beat(run: dict[str, np.ndarray], systole_fraction: float) -> Beat:
     """The last complete pump beat of a run and its mode schedule."""
-    whole = np.floor(run["phi_vad"] + 1e-9)
-    starts = np.flatnonzero(np.diff(whole) > 0) + 1
-    a, b = starts[-2], starts[-1]
+    a, b = whole_beat_starts(run["phi_vad"])[-2:]
     phase = run["phi_vad"][a:b + 1]
     modes = np.column_stack([(phase - np.floor(phase[0] + 1e-9)) < systole_fraction,
                              np.abs(run["Q_in"][a:b + 1]) > OPEN_FLOW,
