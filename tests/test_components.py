@@ -12,6 +12,7 @@ from hemofmu.components import REGISTRY
 from hemofmu.components.base import Component, Scope
 from hemofmu.components.coronary import CoronaryCirculation
 from hemofmu.components.heart import Pacemaker, Ventricle
+from hemofmu.components.pump_monitor import PumpBeatMonitor
 from hemofmu.components.vad import (
     CannulaValve,
     ElastanceChamber,
@@ -61,7 +62,8 @@ def param_values(params: dict[str, ca.SX], **values: float) -> list[tuple[ca.SX,
 def test_registry_names_every_component_class() -> None:
     classes = (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
                PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
-               PneumaticChamber, ElastanceChamber, CannulaValve, StoppedCannulaValve)
+               PneumaticChamber, ElastanceChamber, CannulaValve, StoppedCannulaValve,
+               PumpBeatMonitor)
     expected = {cls.__name__: cls for cls in classes}
     assert expected == REGISTRY
 

@@ -114,7 +114,8 @@ def test_paper_symbols_are_outputs_with_units(dae: Dae) -> None:
 def test_outputs_are_the_named_variables(normal: Model) -> None:
     dae = normal.dae
     x0, z, m = consistent_start(normal)
-    y = np.asarray(dae.f_output(0.0, x0, z, np.zeros(0), normal.parameters, m)).ravel()
+    y = np.asarray(dae.f_output(0.0, x0, z, np.zeros(0), normal.parameters, m,
+                                   np.array(dae.d_start))).ravel()
     out = dict(zip(dae.y_names, y, strict=True))
     x = dict(zip(dae.x_names, x0, strict=True))
     assert out["P_lv"] == pytest.approx(z[dae.index("z", "LH.ventricle.P_v")])

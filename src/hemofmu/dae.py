@@ -3,12 +3,15 @@
     dx/dt = ode(t, x, z, u, p, m)      differential states x
     0     = alg(t, x, z, u, p, m)      algebraic variables z
     g     = guard(t, x, z, u, p, m)    mode m_i toggles when (2 m_i - 1) g_i crosses below 0
-    y     = out(t, x, z, u, p, m)      named outputs
+    y     = out(t, x, z, u, p, m, d)   named outputs
     x(0)  = x0(p)                      start state
+    d+    = latch(t, x, z, u, p, m, d, m-)   latches, re-evaluated after every mode change
 
 Modes m are 0/1 values held constant between events: the switched equations of the
 valves and the coronary flows are `if_else(m, ...)`, and a solver that holds m fixed over
-a step and locates the zero of the guard treats every switch as an event.
+a step and locates the zero of the guard treats every switch as an event. Latches d are
+discrete values that only outputs read (per-beat flags, a stroke volume): at each event,
+once the modes are consistent again, d+ is computed from the modes before (m-) and after.
 """
 
 from __future__ import annotations
@@ -50,6 +53,12 @@ class Dae:
     u_start: tuple[float, ...] = ()
     constraint: ca.SX = field(default_factory=lambda: ca.SX(0, 1))  # each > 0, of p only
     constraint_messages: tuple[str, ...] = ()
+    d: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    m_prev: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    d_update: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    d_names: tuple[str, ...] = ()
+    d_start: tuple[float, ...] = ()
+    x_periodic: tuple[bool, ...] = ()
 
     @property
     def inputs(self) -> list[ca.SX]:
@@ -70,10 +79,26 @@ class Dae:
         """(t, x, z, u, p, m) -> guard values."""
         return self.function("guard", [self.guard], ["guard"])
 
+    def function_with_latches(self, name: str, outputs: list[ca.SX],
+                              output_names: list[str]) -> ca.Function:
+        """A CasADi Function of (t, x, z, u, p, m, d) returning `outputs`."""
+        return ca.Function(name, [*self.inputs, self.d], outputs,
+                           ["t", "x", "z", "u", "p", "m", "d"], output_names)
+
     @cached_property
     def f_output(self) -> ca.Function:
-        """(t, x, z, u, p, m) -> named outputs y."""
-        return self.function("output", [self.y], ["y"])
+        """(t, x, z, u, p, m, d) -> named outputs y."""
+        return self.function_with_latches("output", [self.y], ["y"])
+
+    def latch_function(self, name: str) -> ca.Function:
+        """(t, x, z, u, p, m, d, m_prev) -> latches after an event from modes m_prev to m."""
+        return ca.Function(name, [*self.inputs, self.d, self.m_prev], [self.d_update],
+                           ["t", "x", "z", "u", "p", "m", "d", "m_prev"], ["d_next"])
+
+    @cached_property
+    def f_latch(self) -> ca.Function:
+        """The latch update as `latch_function("latch")`."""
+        return self.latch_function("latch")
 
     @cached_property
     def phase_names(self) -> tuple[str, ...]:

@@ -161,6 +161,25 @@ def _outputs(netlist: Netlist, scopes: list[Scope], states: list[Variable],
     return names, exprs
 
 
+def _latches(scopes: list[Scope], m: ca.SX, resolve: Callable[[ca.SX], ca.SX],
+             source: str) -> tuple[list[Variable], ca.SX, ca.SX]:
+    """The latches, the symbol of the modes before an event, and the latch update d+."""
+    latches = [k for s in scopes for k in s.latches]
+    m_prev = ca.SX.sym("m_prev", m.numel())
+    updates = []
+    for latch in latches:
+        value = latch.variable.symbol
+        for trigger, new in latch.rules:
+            rise = resolve(trigger)
+            if any(not ca.depends_on(m, sym) for sym in ca.symvar(rise)):
+                raise InputError(source, latch.variable.name, "a latch trigger may depend "
+                                 "on the modes only")
+            before = ca.substitute(rise, m, m_prev)
+            value = ca.if_else(ca.logic_and(before < 0.5, rise > 0.5), resolve(new), value)
+        updates.append(value)
+    return [k.variable for k in latches], m_prev, ca.vertcat(*updates)
+
+
 def _check_aliases(netlist: Netlist, specs: dict[str, ParameterSpec], taken: set[str]) -> None:
     """Every alias names a parameter and is not itself a name of the model."""
     for alias, target in netlist.aliases.items():
@@ -194,7 +213,15 @@ def flatten(netlist: Netlist) -> Dae:
     def resolve(expr: ca.SX) -> ca.SX:
         return ca.substitute(connect_signals(expr), eliminated_syms, eliminated)
 
-    units = {v.name: v.unit for v in states + algebraics + modes + open_inputs}
+    latches, m_prev, d_update = _latches(scopes, ca.vertcat(*[v.symbol for v in modes]),
+                                         resolve, netlist.source)
+    d = ca.vertcat(*[v.symbol for v in latches])
+    dynamics = ca.vertcat(*[resolve(e) for s in scopes
+                            for e in (*s.derivatives, *s.residuals, *s.guards)])
+    if latches and ca.depends_on(dynamics, d):
+        raise InputError(netlist.source, latches[0].name, "latches may feed outputs only, "
+                         "not derivatives, residuals or guards")
+    units = {v.name: v.unit for v in states + algebraics + modes + open_inputs + latches}
     y_names, y_exprs = _outputs(netlist, scopes, states, algebraics, units)
     input_names, input_starts = _input_names(netlist, open_inputs)
     _check_aliases(netlist, specs,
@@ -224,4 +251,8 @@ def flatten(netlist: Netlist) -> Dae:
         aliases=dict(netlist.aliases),
         constraint=ca.vertcat(*[g for s in scopes for g, _ in s.constraints]),
         constraint_messages=tuple(msg for s in scopes for _, msg in s.constraints),
+        d=d, m_prev=m_prev, d_update=d_update,
+        d_names=tuple(v.name for v in latches),
+        d_start=tuple(float(v.start) for v in latches),
+        x_periodic=tuple(v.periodic for v in states),
     )

@@ -47,8 +47,9 @@ def common_period_beats(dae: Dae, p: np.ndarray) -> int | None:
 
 
 def moving_states(dae: Dae) -> list[int]:
-    """Indices of the states compared beat to beat (the phases only grow)."""
-    return [k for k, name in enumerate(dae.x_names) if not name.endswith("phase")]
+    """Indices of the states compared beat to beat (not those that only accumulate: phases,
+    volume counters)."""
+    return [k for k, periodic in enumerate(dae.x_periodic) if periodic]
 
 
 @dataclass

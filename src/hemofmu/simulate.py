@@ -77,6 +77,7 @@ class ReferenceSolver:
         self.solve_z = ca.rootfinder("solve_z", "newton", residual,
                                      {"abstol": 1e-12, "max_iter": 50, "error_on_fail": True})
         self.guard_map = dae.f_guard
+        self.latch_map = dae.f_latch
         self._integrators: dict[int, ca.Function] = {}
 
     def integrator(self, points: int) -> ca.Function:
@@ -118,6 +119,13 @@ class ReferenceSolver:
             m[worst] = 1.0 - m[worst]
         raise SimulationError(f"no consistent valve/flow-direction modes at t = {t:.6f} s")
 
+    def latched(self, t: float, x: np.ndarray, z: np.ndarray, u: np.ndarray, p: np.ndarray,
+                m: np.ndarray, d: np.ndarray, m_before: np.ndarray) -> np.ndarray:
+        """Latch values after an event that took the modes from `m_before` to `m`."""
+        if not self.dae.d_names:
+            return d
+        return np.asarray(self.latch_map(t, x, z, u, p, m, d, m_before)).ravel()
+
     def advance(self, t0: float, h: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
                 p: np.ndarray, m: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
         """Integrate [t0, t0 + h] with fixed modes: states and algebraics at the points."""
@@ -132,21 +140,23 @@ class ReferenceSolver:
 
 @dataclass
 class Trace:
-    """Points recorded during a run (columns of t, x, z, p, m)."""
+    """Points recorded during a run (columns of t, x, z, p, m, d)."""
 
     t: list[float] = field(default_factory=list)
     x: list[np.ndarray] = field(default_factory=list)
     z: list[np.ndarray] = field(default_factory=list)
     p: list[np.ndarray] = field(default_factory=list)
     m: list[np.ndarray] = field(default_factory=list)
+    d: list[np.ndarray] = field(default_factory=list)
 
-    def add(self, t: float, x: np.ndarray, z: np.ndarray, p: np.ndarray, m: np.ndarray) -> None:
-        """Record one point."""
-        self.t.append(t)
-        self.x.append(x)
-        self.z.append(z)
-        self.p.append(p.copy())
-        self.m.append(m.copy())
+    def add(self, s: State) -> None:
+        """Record the hybrid state s."""
+        self.t.append(s.t)
+        self.x.append(s.x)
+        self.z.append(s.z)
+        self.p.append(s.p.copy())
+        self.m.append(s.m.copy())
+        self.d.append(s.d.copy())
 
 
 @dataclass
@@ -159,6 +169,11 @@ class State:
     u: np.ndarray
     p: np.ndarray
     m: np.ndarray
+    d: np.ndarray
+
+    def moved(self, t: float, x: np.ndarray, z: np.ndarray) -> State:
+        """The same modes, parameters and latches at another time and point."""
+        return State(t, x, z, self.u, self.p, self.m, self.d)
 
 
 def _locate(solver: ReferenceSolver, s: State, h: float, tol: float) -> State:
@@ -184,7 +199,7 @@ def _locate(solver: ReferenceSolver, s: State, h: float, tol: float) -> State:
             a, fa = c, fc
             fb = fb * 0.5 if side == 1 else fb
             side = 1
-    return State(s.t + b, xb, zb, s.u, s.p, s.m)
+    return s.moved(s.t + b, xb, zb)
 
 
 def _advance_robustly(solver: ReferenceSolver, s: State, span: float,
@@ -217,25 +232,32 @@ def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol
             if np.min(solver.signed_guards(times[k], xs[:, k], zs[:, k], s.u, s.p, s.m)) < 0:
                 crossed = k
                 break
-            trace.add(times[k], xs[:, k], zs[:, k], s.p, s.m)
+            trace.add(s.moved(times[k], xs[:, k], zs[:, k]))
         if crossed is None:  # the whole span (maybe shortened by a retry) is clean
-            s = State(times[-1], xs[:, -1], zs[:, -1], s.u, s.p, s.m)
+            s = s.moved(times[-1], xs[:, -1], zs[:, -1])
             continue
         if crossed > 0:
-            s = State(times[crossed - 1], xs[:, crossed - 1], zs[:, crossed - 1], s.u, s.p, s.m)
+            s = s.moved(times[crossed - 1], xs[:, crossed - 1], zs[:, crossed - 1])
         s = _locate(solver, s, times[crossed] - s.t, tol)
-        m, z = solver.consistent_modes(s.t, s.x, s.z, s.u, s.p, s.m)
-        located += int(np.any(m != s.m))
-        s = State(s.t, s.x, z, s.u, s.p, m)
-        trace.add(s.t, s.x, s.z, s.p, s.m)
+        before = s.m
+        s = _settled(solver, s, s.p)
+        located += int(np.any(s.m != before))
+        trace.add(s)
     return s, located
+
+
+def _settled(solver: ReferenceSolver, s: State, p: np.ndarray) -> State:
+    """The state with parameters p, its modes made consistent and its latches updated."""
+    m, z = solver.consistent_modes(s.t, s.x, s.z, s.u, p, s.m)
+    d = solver.latched(s.t, s.x, z, s.u, p, m, s.d, s.m)
+    return State(s.t, s.x, z, s.u, p, m, d)
 
 
 def _to_result(dae: Dae, trace: Trace, outcome: LoopOutcome, located: int) -> Result:
     n = len(trace.t)
     columns = [np.array(trace.t)[None, :], np.array(trace.x).T, np.array(trace.z).T,
                np.tile(np.array(dae.u_start, dtype=float)[:, None], (1, n)),
-               np.array(trace.p).T, np.array(trace.m).T]
+               np.array(trace.p).T, np.array(trace.m).T, np.array(trace.d).T.reshape(-1, n)]
     y = np.asarray(dae.f_output.map(n)(*columns))
     signals = {name: y[i] for i, name in enumerate(dae.y_names)}
     signals.update({name: columns[1][i] for i, name in enumerate(dae.x_names)})
@@ -252,7 +274,7 @@ class ReferenceStepper:
     def __init__(self, solver: ReferenceSolver, state: State, experiment: Experiment) -> None:
         self.solver, self.s, self.experiment = solver, state, experiment
         self.trace = Trace()
-        self.trace.add(state.t, state.x, state.z, state.p, state.m)
+        self.trace.add(state)
         self.located = 0
 
     @property
@@ -272,12 +294,10 @@ class ReferenceStepper:
 
     def set_parameter(self, name: str, value: float) -> None:
         """Change a parameter; the modes and algebraics are made consistent again."""
-        s = self.s
-        p = s.p.copy()
+        p = self.s.p.copy()
         p[self.solver.dae.index("p", name)] = value
-        m, z = self.solver.consistent_modes(s.t, s.x, s.z, s.u, p, s.m)
-        self.s = State(s.t, s.x, z, s.u, p, m)
-        self.trace.add(s.t, s.x, z, p, m)
+        self.s = _settled(self.solver, self.s, p)
+        self.trace.add(self.s)
 
 
 def simulate(model: Model, experiment: Experiment,
@@ -289,7 +309,8 @@ def simulate(model: Model, experiment: Experiment,
     x0, z0 = (np.asarray(v).ravel() for v in dae.f_start(p))
     u = np.array(dae.u_start, dtype=float)
     m, z = solver.consistent_modes(0.0, x0, z0, u, p, np.zeros(dae.m.numel()))
-    stepper = ReferenceStepper(solver, State(0.0, x0, z, u, p, m), experiment)
+    d = np.array(dae.d_start, dtype=float)
+    stepper = ReferenceStepper(solver, State(0.0, x0, z, u, p, m, d), experiment)
     outcome = run_loop(dae, p, stepper, experiment.duration, experiment.until_periodic,
                        (experiment.periodic_tolerance, experiment.min_beats),
                        model.events + experiment.events, progress)

@@ -52,7 +52,8 @@ def kernel_sizes(functions: list[ca.Function]) -> dict[str, int]:
     output = dims["hm_output"]
     return {
         "nx": nx, "nz": nz, "nu": output.size1_in(3), "np": output.size1_in(4),
-        "nm": output.size1_in(5), "ny": output.size1_out(0), "nstage": len(RADAU_C),
+        "nm": output.size1_in(5), "nd": output.size1_in(6), "ny": output.size1_out(0),
+        "nstage": len(RADAU_C),
         "sz_arg": max(f.sz_arg() for f in functions), "sz_res": max(f.sz_res() for f in functions),
         "sz_iw": max(f.sz_iw() for f in functions), "sz_w": max(f.sz_w() for f in functions),
     }

@@ -4,15 +4,16 @@ All are SX functions of the flat Dae, so the generated C is plain straight-line 
 no solver machinery; the hand-written runtime (runtime/*.c) does Newton, LU, the Radau
 IIA step and event location on top of them.
 
-    hm_start(p)                       -> x0, z0
+    hm_start(p)                       -> x0, z0, d0
     hm_constraint(p)                  -> parameter constraints, each required > 0
     hm_dae(t, x, z, u, p, m)          -> ode, alg
     hm_alg(t, x, z, u, p, m)          -> alg, d alg / d z (dense)
     hm_guard(t, x, z, u, p, m)        -> g
-    hm_output(t, x, z, u, p, m)       -> y
+    hm_output(t, x, z, u, p, m, d)    -> y
+    hm_latch(t, x, z, u, p, m, d, m_prev) -> d after an event from modes m_prev to m
     hm_stage(w, t0, h, x0, u, p, m)   -> R: the 2-stage Radau IIA equations in w
     hm_stage_jac(same)                -> dR/dw (dense, column-major)
-    hm_sens(t, x, z, u, p, m)         -> d[y; ode]/d[x; u] with z eliminated (dense)
+    hm_sens(t, x, z, u, p, m, d)      -> d[y; ode]/d[x; u] with z eliminated (dense)
 """
 
 from __future__ import annotations
@@ -64,19 +65,21 @@ def sensitivity_function(dae: Dae) -> ca.Function:
     if dae.z.numel():
         dz = -ca.solve(ca.jacobian(dae.alg, dae.z), ca.jacobian(dae.alg, known))
         direct = direct + ca.jacobian(unknown, dae.z) @ dz
-    return dae.function("hm_sens", [ca.densify(direct)], ["J"])
+    return dae.function_with_latches("hm_sens", [ca.densify(direct)], ["J"])
 
 
 def kernel_functions(dae: Dae) -> list[ca.Function]:
     """Every function the runtime calls, named as the C symbols it expects."""
     return [
-        ca.Function("hm_start", [dae.p], [dae.x0, ca.SX(dae.z0)], ["p"], ["x0", "z0"]),
+        ca.Function("hm_start", [dae.p], [dae.x0, ca.SX(dae.z0), ca.SX(ca.DM(dae.d_start))],
+                    ["p"], ["x0", "z0", "d0"]),
         ca.Function("hm_constraint", [dae.p], [dae.constraint], ["p"], ["g"]),
         dae.function("hm_dae", [dae.ode, dae.alg], ["ode", "alg"]),
         dae.function("hm_alg", [dae.alg, ca.densify(ca.jacobian(dae.alg, dae.z))],
                      ["alg", "J"]),
         dae.function("hm_guard", [dae.guard], ["g"]),
-        dae.function("hm_output", [dae.y], ["y"]),
+        dae.function_with_latches("hm_output", [dae.y], ["y"]),
+        dae.latch_function("hm_latch"),
         *stage_functions(dae),
         sensitivity_function(dae),
     ]

@@ -47,6 +47,21 @@ class Variable:
     description: str = ""
     start: ca.SX | float = 0.0
     is_port: bool = False
+    periodic: bool = True  # False for states that only accumulate (phases, volume counters)
+
+
+@dataclass
+class Latch:
+    """A discrete variable held between events and set by rules when their trigger rises.
+
+    Each rule is (trigger, value): at an event, a rule fires when its trigger (an expression
+    of the modes) goes from below 0.5 before the event to above it after; the latch then
+    takes `value` (of t, x, z, u, p, the new modes and the latches' values before the event).
+    Of several rules firing at once the one declared last wins. Latches feed outputs only.
+    """
+
+    variable: Variable
+    rules: list[tuple[ca.SX, ca.SX]] = field(default_factory=list)
 
 
 @dataclass
@@ -71,6 +86,7 @@ class Scope:
     blood_volume: list[ca.SX] = field(default_factory=list)
     fill_weights: list[tuple[int, ca.SX]] = field(default_factory=list)
     constraints: list[tuple[ca.SX, str]] = field(default_factory=list)
+    latches: list[Latch] = field(default_factory=list)
 
     def constraint(self, expr: ca.SX, message: str) -> None:
         """Require expr(parameters) > 0 (checked on load and by the FMU's fmi2SetReal)."""
@@ -94,10 +110,16 @@ class Scope:
         self.ports[name] = port
         return port
 
-    def state(self, name: str, unit: str, start: ca.SX | float, description: str = "") -> ca.SX:
-        """Declare a differential state with a start value (expression of parameters)."""
+    def state(self, name: str, unit: str, start: ca.SX | float, description: str = "",
+              periodic: bool = True) -> ca.SX:
+        """Declare a differential state with a start value (expression of parameters).
+
+        `periodic=False` marks a state that only accumulates (a counter such as the volume
+        ejected so far): it is left out when beat-start states are compared.
+        """
         sym = ca.SX.sym(self._name(name))
-        self.states.append(Variable(self._name(name), sym, unit, description, start))
+        self.states.append(Variable(self._name(name), sym, unit, description, start,
+                                    periodic=periodic))
         self.derivatives.append(ca.SX(0))
         return sym
 
@@ -132,6 +154,17 @@ class Scope:
         """
         index = next(i for i, v in enumerate(self.modes) if ca.is_equal(v.symbol, mode))
         self.guards[index] = expr
+
+    def latch(self, name: str, unit: str, start: float, description: str = "") -> ca.SX:
+        """Declare a latch (a discrete variable set at events by `on` rules), value `start`."""
+        sym = ca.SX.sym(self._name(name))
+        self.latches.append(Latch(Variable(self._name(name), sym, unit, description, start)))
+        return sym
+
+    def on(self, trigger: ca.SX, latch: ca.SX, value: ca.SX) -> None:
+        """When `trigger` (of the modes) rises through 0.5 at an event, set `latch` to `value`."""
+        target = next(k for k in self.latches if ca.is_equal(k.variable.symbol, latch))
+        target.rules.append((trigger, value))
 
     def signal_in(self, name: str, unit: str) -> ca.SX:
         """Declare a signal input; connected to a signal output, or else a model input."""

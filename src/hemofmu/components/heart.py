@@ -34,7 +34,7 @@ class Pacemaker(Component):
     )
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
-        phase = c.state("phase", "1", 0.0, "cardiac phase in beats")
+        phase = c.state("phase", "1", 0.0, "cardiac phase in beats", periodic=False)
         c.der(phase, p["HR"] / 60.0)
         period = 60.0 / p["HR"]
         beat_time = (phase - ca.floor(phase)) * period

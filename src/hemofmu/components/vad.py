@@ -39,11 +39,11 @@ from typing import ClassVar
 import casadi as ca
 
 from hemofmu.components.base import Component, OnePort, ParameterSpec, Port, Scope
+from hemofmu.components.pump_monitor import FULL_MARGIN
 
 P_ATM = 760.0  # mmHg, absolute pressure of the atmosphere
 TAU_CLOSE = 1e-3  # s, decay of the residual flow through a closed valve
 Q_EPS = 1e-6  # ml/s, reverse flow that closes an open valve
-FULL_MARGIN = 0.5  # ml, how close to an end stop counts as full fill / full empty
 
 DRIVER_PARAMETERS = (
     ParameterSpec("P_max", "mmHg", "driver systolic pressure", positive=False),
@@ -64,6 +64,7 @@ def drive(c: Scope, p: dict[str, ca.SX], phase: ca.SX) -> None:
     c.signal_out("activation", (pressure - p["P_min"]) / span)
     c.output("P_pn", pressure, "mmHg")
     c.signal_out("phase", phase)
+    c.signal_out("systole", systole)
 
 
 class PneumaticDriver(Component):
@@ -80,7 +81,7 @@ class PneumaticDriver(Component):
     parameters = (*DRIVER_PARAMETERS, ParameterSpec("BPM", "1/min", "pump rate", maximum=300.0))
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
-        phase = c.state("phase", "1", 0.0, "pump phase in beats")
+        phase = c.state("phase", "1", 0.0, "pump phase in beats", periodic=False)
         c.der(phase, p["BPM"] / 60.0)
         drive(c, p, phase)
 
@@ -204,6 +205,8 @@ def cannula_valve(c: Scope, p: dict[str, ca.SX], ports: tuple[Port, Port],
         opened, closed = ca.fmin(opened, room), ca.fmin(closed, room)
     c.guard(is_open, ca.if_else(is_open > 0.5, opened, closed))
     c.residual(inlet.q - flow)
+    c.signal_out("open", is_open)
+    c.signal_out("flow", flow)
 
 
 class CannulaValve(OnePort):

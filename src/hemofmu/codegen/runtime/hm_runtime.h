@@ -25,6 +25,7 @@ typedef struct {
     double u[HM_ARR(HM_NU)];
     double p[HM_ARR(HM_NP)];
     double m[HM_ARR(HM_NM)];
+    double latch[HM_ARR(HM_ND)];  /* latches: discrete values set at events, read by outputs */
     double step;          /* internal step (s): steps end on multiples of it, events, comm points */
     double tolerance;     /* Newton tolerance, relative and absolute */
     double last_good_t;   /* fmi2LastSuccessfulTime */

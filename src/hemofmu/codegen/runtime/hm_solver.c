@@ -86,13 +86,18 @@ static void lu_solve(int n, const double *a, const int *piv, lu_pattern pat, dou
     }
 }
 
-/* ---- CasADi calls: args (t, x, z, u, p, m) ---- */
+/* ---- CasADi calls: args (t, x, z, u, p, m, d); functions without d ignore it ---- */
 typedef int (*casadi_fn)(const double **, double **, long long int *, double *, int);
+
+static void model_args(hm_instance *inst, const double *t, const double *x, const double *z) {
+    inst->arg[0] = t; inst->arg[1] = x; inst->arg[2] = z;
+    inst->arg[3] = inst->d.u; inst->arg[4] = inst->d.p; inst->arg[5] = inst->d.m;
+    inst->arg[6] = inst->d.latch;
+}
 
 static void call_model(hm_instance *inst, casadi_fn f, double t, const double *x,
                        const double *z, double *out0, double *out1) {
-    inst->arg[0] = &t; inst->arg[1] = x; inst->arg[2] = z;
-    inst->arg[3] = inst->d.u; inst->arg[4] = inst->d.p; inst->arg[5] = inst->d.m;
+    model_args(inst, &t, x, z);
     inst->res[0] = out0; inst->res[1] = out1;
     f(inst->arg, inst->res, inst->iw, inst->w, 0);
 }
@@ -142,12 +147,28 @@ static double min_signed_guard(hm_instance *inst, double t, const double *x, con
     return worst;
 }
 
+/* the latches after the modes went from m_before to d->m */
+static void update_latches(hm_instance *inst, const double *m_before) {
+    double latch[HM_ARR(HM_ND)];
+    if (HM_ND == 0) return;
+    model_args(inst, &inst->d.t, inst->d.x, inst->d.z);
+    inst->arg[7] = m_before;
+    inst->res[0] = latch;
+    hm_latch(inst->arg, inst->res, inst->iw, inst->w, 0);
+    memcpy(inst->d.latch, latch, sizeof latch);
+}
+
 int hm_consistent_modes(hm_instance *inst) {
     hm_data *d = &inst->d;
+    double m_before[HM_ARR(HM_NM)];
+    memcpy(m_before, d->m, sizeof m_before);
     for (int k = 0; k < 4 * HM_NM + 2; k++) {
         int which = -1;
         if (hm_solve_z(inst) != HM_OK) return HM_FAIL;
-        if (min_signed_guard(inst, d->t, d->x, d->z, &which) >= 0.0) return HM_OK;
+        if (min_signed_guard(inst, d->t, d->x, d->z, &which) >= 0.0) {
+            update_latches(inst, m_before);
+            return HM_OK;
+        }
         d->m[which] = 1.0 - d->m[which];
         d->counters[3] += 1.0;
     }
@@ -158,13 +179,17 @@ int hm_consistent_modes(hm_instance *inst) {
 int hm_initialize(hm_instance *inst) {
     hm_data *d = &inst->d;
     inst->arg[0] = d->p;
-    inst->res[0] = d->x; inst->res[1] = d->z;
+    inst->res[0] = d->x; inst->res[1] = d->z; inst->res[2] = d->latch;
     hm_start(inst->arg, inst->res, inst->iw, inst->w, 0);
     for (int i = 0; i < HM_NM; i++) d->m[i] = 0.0;
     d->lu_valid = 0;
     d->prev_valid = 0;
     d->dirty = 0;
-    return hm_consistent_modes(inst);
+    double latch_start[HM_ARR(HM_ND)];  /* the start modes are no event: latches keep d0 */
+    memcpy(latch_start, d->latch, sizeof latch_start);
+    int status = hm_consistent_modes(inst);
+    memcpy(d->latch, latch_start, sizeof latch_start);
+    return status;
 }
 
 int hm_refresh(hm_instance *inst) {
