@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -13,7 +12,7 @@ from hemofmu.dae import Dae
 from hemofmu.errors import InputError
 from hemofmu.netlist import load_netlist
 from hemofmu.network import flatten
-from hemofmu.parameters import check_entry, load_parameter_files, resolve_values
+from hemofmu.parameters import check_entry, check_value, load_parameter_files, resolve_values
 from hemofmu.scenarios import SCENARIOS, Event, Scenario, load_scenario
 
 
@@ -57,13 +56,7 @@ def checked_index(dae: Dae, name: str, value: float, source: str) -> int:
         index = dae.index("p", name)
     except KeyError:
         raise InputError(source, name, "unknown parameter (not in the model)") from None
-    spec = dae.parameter_specs[dae.p_names[index]]
-    if not math.isfinite(value):
-        raise InputError(source, name, f"value must be finite, got {value}")
-    if spec.positive and value <= 0.0:
-        raise InputError(source, name, f"{spec.description} must be > 0, got {value}")
-    if value > spec.maximum:
-        raise InputError(source, name, f"{spec.description} must be <= {spec.maximum}, got {value}")
+    check_value(source, name, value, dae.parameter_specs[dae.p_names[index]])
     return index
 
 

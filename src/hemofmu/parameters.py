@@ -98,15 +98,23 @@ def load_parameter_files(paths: tuple[Path, ...]) -> dict[str, Entry]:
     return entries
 
 
+def check_value(source: str, name: str, value: float, spec: ParameterSpec) -> None:
+    """Sign and range checks of one value against the parameter's declaration."""
+    if not math.isfinite(value):
+        raise InputError(source, name, f"value must be finite, got {value}")
+    if spec.positive and value <= 0.0:
+        raise InputError(source, name, f"{spec.description} must be > 0, got {value}")
+    if value > spec.maximum:
+        raise InputError(source, name, f"{spec.description} must be <= {spec.maximum}, got {value}")
+    if value < spec.minimum:
+        raise InputError(source, name, f"{spec.description} must be >= {spec.minimum}, got {value}")
+
+
 def check_entry(name: str, entry: Entry, spec: ParameterSpec) -> None:
-    """Unit and sign checks of one entry against what the model declares."""
+    """Unit, sign and range checks of one entry against what the model declares."""
     if normalise_unit(entry.unit) != normalise_unit(spec.unit):
         raise InputError(entry.origin, name, f"unit {entry.unit!r}, expected {spec.unit!r}")
-    if spec.positive and entry.value <= 0.0:
-        raise InputError(entry.origin, name, f"{spec.description} must be > 0, got {entry.value}")
-    if entry.value > spec.maximum:
-        raise InputError(entry.origin, name, f"{spec.description} must be <= {spec.maximum}, "
-                         f"got {entry.value}")
+    check_value(entry.origin, name, entry.value, spec)
 
 
 def resolve_values(entries: dict[str, Entry], specs: dict[str, ParameterSpec],

@@ -18,7 +18,9 @@ def _real(var: FmiVariable) -> str:
     if var.derivative_of is not None:
         attrs.append(f'derivative="{var.derivative_of}"')
     if var.positive and var.kind in ("parameter", "solver"):
-        attrs.append('min="0"')
+        attrs.append(f'min="{max(0.0, var.minimum)!r}"')
+    elif math.isfinite(var.minimum):
+        attrs.append(f'min="{var.minimum!r}"')
     if math.isfinite(var.maximum):
         attrs.append(f'max="{var.maximum!r}"')
     return "<Real " + " ".join(attrs) + "/>"
@@ -69,7 +71,9 @@ def _c_array(ctype: str, name: str, values: list[str]) -> str:
 
 
 def _c_double(value: float) -> str:
-    return "INFINITY" if math.isinf(value) else repr(float(value))
+    if math.isinf(value):
+        return "INFINITY" if value > 0 else "-INFINITY"
+    return repr(float(value))
 
 
 def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
@@ -98,6 +102,7 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
               f"#define HM_TOL_START {solver['solver.tolerance'].start!r}",
               _c_array("double", "HM_P_START", [_c_double(v.start) for v in params]),
               _c_array("double", "HM_P_MAX", [_c_double(v.maximum) for v in params]),
+              _c_array("double", "HM_P_MIN", [_c_double(v.minimum) for v in params]),
               _c_array("int", "HM_P_POSITIVE", [str(int(v.positive)) for v in params]),
               _c_array("int", "HM_P_TUNABLE", [str(int(v.variability == "tunable"))
                                                 for v in params]),

@@ -42,6 +42,7 @@ class FmiVariable:
     derivative_of: int | None = None  # 1-based index of the state, for derivatives
     positive: bool = False
     maximum: float = math.inf
+    minimum: float = -math.inf
 
 
 def fmi_name(dae: Dae, name: str) -> str:
@@ -64,7 +65,7 @@ def variable_table(dae: Dae, values: np.ndarray,
         add(name=label, kind="parameter", causality="parameter",
             variability="tunable" if spec.tunable else "fixed", unit=spec.unit,
             description=spec.description, start=float(value), positive=spec.positive,
-            maximum=spec.maximum)
+            maximum=spec.maximum, minimum=spec.minimum)
     for name, unit, start, description in SOLVER_SETTINGS:
         add(name=name, kind="solver", causality="parameter", variability="fixed", unit=unit,
             description=description, start=start, positive=True)

@@ -19,7 +19,8 @@ import casadi as ca
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """A parameter a component needs: name, unit, whether it must be > 0, a description."""
+    """A parameter a component needs: name, unit, description, whether it must be > 0, and
+    its declared range [minimum, maximum] (values outside are refused)."""
 
     name: str
     unit: str
@@ -27,6 +28,7 @@ class ParameterSpec:
     positive: bool = True
     tunable: bool = True
     maximum: float = math.inf
+    minimum: float = -math.inf
 
 
 @dataclass(frozen=True)

@@ -2,21 +2,27 @@
 
     driver.systole ──┐  inflow.open ──┐  outflow.open ──┐   chamber rooms, outflow.q
                      ▼                ▼                 ▼
-                   [ PumpBeatMonitor ] ──▶ full_fill_beat, full_empty_beat, stroke_volume_beat
+                   [ PumpBeatMonitor ] ──▶ full fill / full empty flags, their times,
+                                           stroke volume of the last completed pump beat
 
 A pump beat runs from one onset of the driver's systole to the next (ejection, then
-filling). During the beat the monitor notes whether the inflow valve closed at the
-full-fill stop and whether the outflow valve closed at the full-empty stop (room to the
-stop within FULL_MARGIN); at the next systole onset it latches both flags and the volume
-ejected through the outflow cannula during the beat. These are the quantities a pump
-controller samples once per beat (the clinical rule: fill fully and empty fully every beat).
+filling). During the beat the monitor notes whether, and when, the outflow valve closed at
+the full-empty stop and the inflow valve at the full-fill stop (room to the stop within
+FULL_MARGIN); at the next systole onset it latches both flags, the time from systole onset
+to full empty and from diastole onset to full fill (the whole systole or diastole when the
+stop was not reached), and the volume ejected through the outflow cannula during the beat.
+These are what a pump controller samples once per beat (the clinical rule for pneumatic
+pumps: fill fully and empty fully on every beat; drivers detect it from the membrane).
 
-    d(ejected)/dt = Q_out                                (volume counter, ml)
-    at inflow closing:  filled  := filled  or fill_room  <= FULL_MARGIN
-    at outflow closing: emptied := emptied or empty_room <= FULL_MARGIN
-    at systole onset:   full_fill_beat := filled, full_empty_beat := emptied,
+    d(ejected)/dt = Q_out                                         (volume counter, ml)
+    at the first outflow closing at the stop in the beat:  emptied := 1, empty_time := t - t_sys
+    at the first inflow closing at the stop in the beat:   filled := 1, fill_time := t - t_dia
+    at diastole onset:  t_dia := t
+    at systole onset:   full_empty_beat := emptied, full_fill_beat := filled,
+                        eject_time_beat := empty_time if emptied else t_dia - t_sys,
+                        fill_time_beat := fill_time if filled else t - t_dia,
                         stroke_volume_beat := ejected - ejected at the last onset,
-                        onsets += 1, filled := emptied := 0
+                        onsets += 1, t_sys := t, emptied := filled := 0
 
 Signal inputs: `systole`, `inflow_open`, `outflow_open` (modes, 0/1), `fill_room`,
 `empty_room` (ml), `outflow` (ml/s). No parameters.
@@ -32,30 +38,43 @@ FULL_MARGIN = 0.5  # ml, how close to an end stop counts as full fill / full emp
 
 
 class PumpBeatMonitor(Component):
-    """Full fill, full empty and stroke volume of the last completed pump beat (module doc)."""
+    """Full fill, full empty, their timing and the stroke volume per pump beat (module doc)."""
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         systole = c.signal_in("systole", "1")
         ejected = c.state("ejected", "ml", 0.0, "volume ejected through the outflow so far",
                           periodic=False)
         c.der(ejected, c.signal_in("outflow", "ml/s"))
-        beat_start = c.latch("ejected_at_onset", "ml", 0.0, "`ejected` at the last onset")
+        at_onset = c.latch("ejected_at_onset", "ml", 0.0, "`ejected` at the last onset")
         count = c.latch("onsets", "1", 0.0, "pump systole onsets since the start (a run that "
                         "starts at an onset counts that one)")
         stroke = c.latch("stroke_volume_beat", "ml", 0.0,
                          "volume ejected in the last completed pump beat")
-        c.on(systole, beat_start, ejected)
-        c.on(systole, count, count + 1.0)
-        c.on(systole, stroke, ejected - beat_start)
-        for valve, room, seen_name, flag_name, what in (
-                ("inflow_open", "fill_room", "filled", "full_fill_beat", "full fill"),
-                ("outflow_open", "empty_room", "emptied", "full_empty_beat", "full empty")):
-            seen = c.latch(seen_name, "1", 0.0, f"{what} reached in the current pump beat")
-            flag = c.latch(flag_name, "1", 0.0, f"{what} reached in the last completed pump beat")
-            at_stop = ca.if_else(c.signal_in(room, "ml") <= FULL_MARGIN, 1.0, 0.0)
-            c.on(1.0 - c.signal_in(valve, "1"), seen, ca.fmax(seen, at_stop))
+        t_sys = c.latch("systole_onset", "s", 0.0, "time of the last systole onset")
+        t_dia = c.latch("diastole_onset", "s", 0.0, "time of the last diastole onset")
+        c.on(1.0 - systole, t_dia, c.time)
+        phases = (("outflow_open", "empty_room", "emptied", "empty", "eject", t_sys,
+                   t_dia - t_sys),
+                  ("inflow_open", "fill_room", "filled", "fill", "fill", t_dia, c.time - t_dia))
+        for valve, room, seen_name, what, timed, phase_start, whole_phase in phases:
+            seen = c.latch(seen_name, "1", 0.0, f"full {what} reached in the current beat")
+            when = c.latch(f"{what}_time", "s", 0.0, f"time to full {what} in the current beat")
+            flag = c.latch(f"full_{what}_beat", "1", 0.0,
+                           f"full {what} reached in the last completed pump beat")
+            timing = c.latch(f"{timed}_time_beat", "s", 0.0, f"time to full {what} in the "
+                             "last completed beat (the whole phase if not reached)")
+            first_stop = ca.logic_and(seen < 0.5, c.signal_in(room, "ml") <= FULL_MARGIN)
+            closing = 1.0 - c.signal_in(valve, "1")
+            c.on(closing, when, ca.if_else(first_stop, c.time - phase_start, when))
+            c.on(closing, seen, ca.if_else(first_stop, 1.0, seen))
             c.on(systole, flag, seen)
+            c.on(systole, timing, ca.if_else(seen > 0.5, when, whole_phase))
             c.on(systole, seen, 0.0)
-            c.output(flag_name, flag, "1")
+            c.output(f"full_{what}_beat", flag, "1")
+            c.output(f"{timed}_time_beat", timing, "s")
+        c.on(systole, at_onset, ejected)
+        c.on(systole, count, count + 1.0)
+        c.on(systole, stroke, ejected - at_onset)
+        c.on(systole, t_sys, c.time)
         c.output("stroke_volume_beat", stroke, "ml")
         c.output("onsets", count, "1")

@@ -45,10 +45,15 @@ P_ATM = 760.0  # mmHg, absolute pressure of the atmosphere
 TAU_CLOSE = 1e-3  # s, decay of the residual flow through a closed valve
 Q_EPS = 1e-6  # ml/s, reverse flow that closes an open valve
 
+# The driver's declared ranges (a POLPDU-402-class driver; PARAMETERS.md s.5 gives typical
+# settings 150-250 / -20..-75 mmHg, 35-50 % systole, 50-100 bpm): values outside are refused.
 DRIVER_PARAMETERS = (
-    ParameterSpec("P_max", "mmHg", "driver systolic pressure", positive=False),
-    ParameterSpec("P_min", "mmHg", "driver diastolic pressure", positive=False),
-    ParameterSpec("SYS", "1", "pump systole fraction of the pump beat", maximum=1.0),
+    ParameterSpec("P_max", "mmHg", "driver systolic pressure", positive=False, minimum=0.0,
+                  maximum=300.0),
+    ParameterSpec("P_min", "mmHg", "driver diastolic pressure", positive=False, minimum=-100.0,
+                  maximum=0.0),
+    ParameterSpec("SYS", "1", "pump systole fraction of the pump beat", minimum=0.2,
+                  maximum=0.8),
     ParameterSpec("tau", "s", "driver pressure time constant"),
 )
 
@@ -78,7 +83,8 @@ class PneumaticDriver(Component):
     | tau | s | pressure rise time constant |
     """
 
-    parameters = (*DRIVER_PARAMETERS, ParameterSpec("BPM", "1/min", "pump rate", maximum=300.0))
+    parameters = (*DRIVER_PARAMETERS, ParameterSpec("BPM", "1/min", "pump rate", minimum=30.0,
+                                                    maximum=150.0))
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         phase = c.state("phase", "1", 0.0, "pump phase in beats", periodic=False)

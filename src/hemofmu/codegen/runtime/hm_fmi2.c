@@ -187,6 +187,11 @@ static int check_value(hm_instance *inst, fmi2ValueReference r, double v) {
                      HM_P_MAX[k]);
             return HM_FAIL;
         }
+        if (v < HM_P_MIN[k]) {
+            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g is below its minimum %g", name, v,
+                     HM_P_MIN[k]);
+            return HM_FAIL;
+        }
         if (!HM_P_TUNABLE[k] && (inst->fmi_state & S_RUNNING)) {
             snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s is fixed after initialization", name);
             return HM_FAIL;
