@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
 from hemofmu.fig5 import fig5
 from hemofmu.outputs import write_outputs
 from hemofmu.plots import plot_fig2, plot_pump, plot_pv_loops
@@ -57,6 +58,7 @@ def build_report(out: Path) -> Path:
     fig2 = {name: runs[name].result for name in FIG2_SCENARIOS if name in runs}
     fig5_table = fig5(runs["normal"].result, out)
     fit = fit_and_validate()
+    control = pump_control_study()
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the reference solver (CasADi IDAS, valve switches "
@@ -82,6 +84,16 @@ def build_report(out: Path) -> Path:
         f"(initial guess {fit['initial_guess_rms_ml_s']:.1f}); stroke volume "
         f"{fit['method1_stroke_volume_ml']:.1f} ml against {fit['target_stroke_volume_ml']:.1f}.",
         "", "![Method-1 fit](vad_fit.png)", "",
+        "## Pump controller in the loop", "",
+        "`cosim/pump_control.py`: the lvad FMU started at a setting that does not fill, a "
+        "per-beat controller (hemofmu.fmu.pump_controller) switched on at 20 s, reading the "
+        "FMU's latched per-beat full-fill / full-empty flags and times and setting BPM, SYS "
+        "and P_min through fmi2SetReal; exercise at 60 s (heart rate 75 -> 110 /min, systemic "
+        "peripheral resistances -30 %). The best fixed setting comes from a sweep of the "
+        "systole fraction (0.25-0.60 in steps of 0.05) with bisection on the rate (to about "
+        "1 /min), each trial 25 s from one warm state and judged on its last 10 beats.", "",
+        control_markdown(control), "",
+        "![Pump controller](pump_control.png)", "",
     ])
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
@@ -91,6 +103,7 @@ def build_report(out: Path) -> Path:
         "pv_unloading.png": lambda p: plot_pv_loops(
             {n: runs[n].result for n in ("lhf", "lvad", "lvad_counter") if n in runs}, p),
         "vad_fit.png": lambda p: plot_fit(fit, p),
+        "pump_control.png": lambda p: plot_pump_control(control, p),
         "report.md": lambda p: p.write_text(text),
     })
     return out / "report.md"

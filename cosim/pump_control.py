@@ -1,0 +1,38 @@
+"""Co-simulation master: a per-beat pump controller in the loop of the running lvad FMU.
+
+Builds the lvad FMU, starts the POLVAD at a setting that does not fill (95 bpm, 55 %
+systole), switches the controller on at 20 s (fmi2SetReal of BPM, SYS and P_min once per
+pump beat, from the FMU's latched per-beat outputs), steps into exercise at 60 s (heart
+rate 75 -> 110 /min, systemic peripheral resistances -30 %), and compares the controlled
+output with the best fixed setting of a sweep, at rest and in exercise. Writes
+pump_control.png and pump_control.json.
+
+    python cosim/pump_control.py [--out out/pump_control]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
+
+
+def main() -> None:
+    """Run the experiment and print its figures of merit."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default="out/pump_control")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    study = pump_control_study()
+    plot_pump_control(study, out / "pump_control.png")
+    (out / "pump_control.json").write_text(json.dumps(study.summary, indent=2) + "\n")
+    print(control_markdown(study))
+    for line in study.run.log:
+        print(line)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Running and controlling FMUs from Python (the fmpy side)."""
