@@ -25,7 +25,7 @@ VALUES = {"R_lca": 1.8, "R_lcx1": 33.0, "R_lad1": 30.0, "R_lcx2": 12.0, "R_lad2"
 
 
 @pytest.fixture(scope="module")
-def block() -> tuple[Scope, ca.Function]:
+def block() -> tuple[Scope, ca.Function, list[str]]:
     """The CC component alone; a function of (states, P_lca, port pressures, P_lv, modes)."""
     scope = Scope("CC", ca.SX.sym("t"), {})
     symbols = {spec.name: scope.param(spec) for spec in CoronaryCirculation.parameters}
@@ -41,7 +41,15 @@ def block() -> tuple[Scope, ca.Function]:
     return scope, ca.Function("cc", [x, z, lv, m], [fixed]), list(outputs)
 
 
-def evaluate(block, volumes, p_lca, p_il, p_ra, p_lv, modes) -> dict[str, float]:
+SWITCHED = ("Q_lcx1", "Q_lad1", "Q_lcx2", "Q_lad2", "Q_ven")
+# Hand-built states (V_lcx, V_lad, V_ven in ml; P_lca, P_ra, P_lv in mmHg) in which every
+# switched flow runs "to the coronary capillaries" (paper Eqs. 6-10) or "from" them (11-15).
+TO_CAPILLARIES = ((4.9, 3.8, 16.0), 85.0, 90.0, 0.0)
+FROM_CAPILLARIES = ((5.0, 4.5, 12.5), 40.0, 4.0, 120.0)
+
+
+def evaluate(block, volumes, p_lca, p_il, p_ra, p_lv) -> dict[str, float]:
+    """Outputs, dV/dt and guards at a state, each mode set from the sign of its guard."""
     scope, function, names = block
     z = np.zeros(len(scope.algebraics))
     index = {v.name: k for k, v in enumerate(scope.algebraics)}
@@ -49,16 +57,18 @@ def evaluate(block, volumes, p_lca, p_il, p_ra, p_lv, modes) -> dict[str, float]
     z[index["CC.inlet.p"]] = p_il
     z[index["CC.sinus.p"]] = p_ra
     z[index["CC.thebesian.p"]] = p_ra
-    values = np.asarray(function(volumes, z, p_lv, modes)).ravel()
+    n = len(scope.modes)
+    guards = np.asarray(function(volumes, z, p_lv, np.zeros(n))).ravel()[-n:]
+    values = np.asarray(function(volumes, z, p_lv, (guards >= 0).astype(float))).ravel()
     out = dict(zip(names, values[:len(names)], strict=False))
     out["dV"] = values[len(names):len(names) + 3]
-    out["guards"] = values[-6:]
+    out["guards"] = values[-n:]
     return out
 
 
 def test_pressures_follow_eqs_3_to_5(block) -> None:
     v_lcx, v_lad, v_ven, p_lv = 6.0, 5.0, 13.0, 100.0
-    out = evaluate(block, [v_lcx, v_lad, v_ven], 90.0, 95.0, 4.0, p_lv, np.ones(6))
+    out = evaluate(block, [v_lcx, v_lad, v_ven], 90.0, 95.0, 4.0, p_lv)
     squeeze = VALUES["k_sqz"] * p_lv
     assert out["P_sqz"] == pytest.approx(squeeze)
     assert out["P_lcx"] == pytest.approx((v_lcx - 4.0) / 0.025 + squeeze)
@@ -66,43 +76,47 @@ def test_pressures_follow_eqs_3_to_5(block) -> None:
     assert out["P_ven"] == pytest.approx(v_ven / 2.25 * np.exp(0.6 * (v_ven - 12.0)))
 
 
-def test_forward_flows_use_plain_resistances(block) -> None:
-    volumes, p_lca, p_ra = [5.0, 4.5, 12.5], 85.0, 4.0
-    out = evaluate(block, volumes, p_lca, 90.0, p_ra, 0.0, np.ones(6))
-    assert out["Q_lcx1"] == pytest.approx((p_lca - out["P_lcx"]) / 33.0)
-    assert out["Q_lad1"] == pytest.approx((p_lca - out["P_lad"]) / 30.0)
-    assert out["Q_lcx2"] == pytest.approx((out["P_lcx"] - out["P_ven"]) / 12.0)
-    assert out["Q_lad2"] == pytest.approx((out["P_lad"] - out["P_ven"]) / 11.0)
-    assert out["Q_ven"] == pytest.approx((out["P_ven"] - p_ra) / 1.0)
-    assert out["Q_ex"] == pytest.approx((out["P_ven"] - p_ra + 1.5) / 6.0)
-    assert out["Q_art"] == pytest.approx(out["Q_lcx1"] + out["Q_lad1"])
-    assert np.all(out["guards"] > 0)
+def test_five_switched_flows_and_q_ex_unswitched(block) -> None:
+    scope = block[0]
+    assert [v.name for v in scope.modes] == [f"CC.{flow}.forward" for flow in SWITCHED]
 
 
-def test_backward_flows_add_volume_dependent_resistance(block) -> None:
-    volumes, p_lca, p_ra, p_lv = [5.0, 4.5, 12.5], 40.0, 30.0, 120.0
-    out = evaluate(block, volumes, p_lca, 45.0, p_ra, p_lv, np.zeros(6))
+@pytest.mark.parametrize("state", [TO_CAPILLARIES, FROM_CAPILLARIES], ids=["to", "from"])
+def test_direction_rule_as_printed_eqs_6_to_16(block, state) -> None:
+    """Plain R to the capillaries; R + beta V^-2 (V of the compartment left) from them."""
+    volumes, p_lca, p_ra, p_lv = state
+    out = evaluate(block, volumes, p_lca, p_lca + 5.0, p_ra, p_lv)
+    p_lcx, p_lad, p_ven = out["P_lcx"], out["P_lad"], out["P_ven"]
+    conditions = [p_lca >= p_lcx, p_lca >= p_lad, p_ven >= p_lcx, p_ven >= p_lad, p_ra >= p_ven]
+    to_capillaries = state is TO_CAPILLARIES
+    assert conditions == [to_capillaries] * 5
     beta = VALUES["beta"]
-    assert out["Q_lcx1"] < 0 and out["Q_ven"] < 0
-    assert out["Q_lcx1"] == pytest.approx((p_lca - out["P_lcx"]) / (33.0 + beta / 5.0**2))
-    assert out["Q_lad1"] == pytest.approx((p_lca - out["P_lad"]) / (30.0 + beta / 4.5**2))
-    assert out["Q_lcx2"] == pytest.approx((out["P_lcx"] - out["P_ven"]) / (12.0 + beta / 25.0))
-    assert out["Q_ven"] == pytest.approx((out["P_ven"] - p_ra) / (1.0 + beta / 12.5**2))
-    assert out["Q_ex"] == pytest.approx((out["P_ven"] - p_ra + 1.5) / (6.0 + beta / 12.5**2))
+    v_lcx, v_lad, v_ven = volumes
+    extra = 0.0 if to_capillaries else beta
+    assert out["Q_lcx1"] == pytest.approx((p_lca - p_lcx) / (33.0 + extra / v_lcx**2))
+    assert out["Q_lad1"] == pytest.approx((p_lca - p_lad) / (30.0 + extra / v_lad**2))
+    assert out["Q_lcx2"] == pytest.approx((p_lcx - p_ven) / (12.0 + extra / v_lcx**2))
+    assert out["Q_lad2"] == pytest.approx((p_lad - p_ven) / (11.0 + extra / v_lad**2))
+    assert out["Q_ven"] == pytest.approx((p_ven - p_ra) / (1.0 + extra / v_ven**2))
+    assert out["Q_ex"] == pytest.approx((p_ven - p_ra + 1.5) / (6.0 + beta / v_ven**2))
+    assert np.sign(out["Q_ex"]) == (-1.0 if to_capillaries else 1.0)  # both directions
+    assert out["Q_art"] == pytest.approx(out["Q_lcx1"] + out["Q_lad1"])
 
 
 def test_volume_balances_eqs_17_to_19(block) -> None:
-    out = evaluate(block, [5.0, 4.5, 12.5], 85.0, 90.0, 4.0, 10.0, np.ones(6))
+    out = evaluate(block, [5.0, 4.5, 12.5], 85.0, 90.0, 4.0, 10.0)
     assert out["dV"][0] == pytest.approx(out["Q_lcx1"] - out["Q_lcx2"])
     assert out["dV"][1] == pytest.approx(out["Q_lad1"] - out["Q_lad2"])
     assert out["dV"][2] == pytest.approx(out["Q_lcx2"] + out["Q_lad2"] - out["Q_ven"] - out["Q_ex"])
 
 
 def test_collapsed_bed_resistance_is_finite(block) -> None:
-    out = evaluate(block, [0.0, 4.5, 12.5], 40.0, 45.0, 4.0, 150.0, np.zeros(6))
-    assert np.isfinite(out["Q_lcx1"])
-    expected = (40.0 - out["P_lcx"]) / (33.0 + 60.0 / V_FLOOR**2)
-    assert out["Q_lcx1"] == pytest.approx(expected)
+    """A bed emptied to V = 0 that blood leaves both ways: beta V^-2 is floored at V_FLOOR."""
+    out = evaluate(block, [0.0, 4.5, 12.5], 40.0, 45.0, 4.0, 300.0)
+    assert out["P_lcx"] > 40.0 and out["P_lcx"] > out["P_ven"]
+    collapsed = 60.0 / V_FLOOR**2
+    assert out["Q_lcx1"] == pytest.approx((40.0 - out["P_lcx"]) / (33.0 + collapsed))
+    assert out["Q_lcx2"] == pytest.approx((out["P_lcx"] - out["P_ven"]) / (12.0 + collapsed))
 
 
 @pytest.fixture(scope="module")

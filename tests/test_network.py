@@ -23,7 +23,7 @@ PAPER_SYMBOLS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_vs",
 VALVE_MODES = {"LH.mitral_valve.open", "LH.aortic_valve.open", "RH.tricuspid_valve.open",
                "RH.pulmonary_valve.open"}
 CORONARY_MODES = {f"CC.{flow}.forward" for flow in ("Q_lcx1", "Q_lad1", "Q_lcx2", "Q_lad2",
-                                                     "Q_ven", "Q_ex")}
+                                                     "Q_ven")}
 VOLUME_STATES = {"LH.atrium.V", "LH.ventricle.V", "SAC.arteries.V", "SAC.periphery.V",
                  "SVC.splanchnic_veins.V", "SVC.extrasplanchnic_veins.V", "RH.atrium.V",
                  "RH.ventricle.V", "PAC.arteries.V", "PAC.periphery.V", "PVC.veins.V",
@@ -97,7 +97,7 @@ def test_algebraics_are_the_ventricle_pressures_and_the_coronary_bifurcation(dae
 
 def test_valve_and_coronary_direction_modes_and_guards(dae: Dae) -> None:
     assert set(dae.m_names) == VALVE_MODES | CORONARY_MODES
-    assert dae.m.numel() == dae.guard.numel() == 10
+    assert dae.m.numel() == dae.guard.numel() == 9
 
 
 def test_no_open_inputs(dae: Dae) -> None:
@@ -155,7 +155,7 @@ def test_index_one_for_every_valve_configuration(normal: Model) -> None:
     valves = [dae.index("m", name) for name in sorted(VALVE_MODES)]
     coronary = [dae.index("m", name) for name in sorted(CORONARY_MODES)]
     rng = np.random.default_rng(2024)
-    coronary_combos = [np.ones(6), np.zeros(6), *rng.integers(0, 2, (3, 6)).astype(float)]
+    coronary_combos = [np.ones(5), np.zeros(5), *rng.integers(0, 2, (3, 5)).astype(float)]
     for valve_modes in itertools.product((0.0, 1.0), repeat=4):
         for coronary_modes in coronary_combos:
             m = np.zeros(dae.m.numel())

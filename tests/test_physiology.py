@@ -171,7 +171,7 @@ def test_events_located_cover_every_switch(run: Run) -> None:
     modes = run.model.dae.m_names
     assert set(VALVES.values()) < set(modes)
     coronary = [mode for mode in modes if mode.startswith("CC.")]
-    assert len(coronary) == 6
+    assert len(coronary) == 5
     toggled = np.diff(np.array([run.result[mode] for mode in modes]), axis=1) != 0
     assert run.result.events_located == np.count_nonzero(toggled.any(axis=0))
     switches = np.count_nonzero(toggled)

@@ -7,7 +7,7 @@
      ┌────┴─────┐
   Q_lcx1      Q_lad1       forward R_x1 / backward R_x1 + beta V_x^-2   Eqs. 6, 7, 11, 12
   [lcx bed]   [lad bed]    P_x = (V_x - V0_x) / C_x + P_sqz, P_sqz = k_sqz P_lv   Eqs. 3, 4
-  Q_lcx2      Q_lad2       forward R_x2 / backward R_x2 + beta V_x^-2   Eqs. 8, 9, 13, 14
+  Q_lcx2      Q_lad2       forward R_x2 + beta V_x^-2 / backward R_x2   Eqs. 8, 9, 13, 14
      └────┬─────┘
           │ P_ven = V_ven / chi_ven exp(sigma (V_ven - V_ven0))          Eq. 5
      ┌────┴─────┐
@@ -18,11 +18,15 @@
 
 Readings of the typeset equations (subscripts are garbled in the source):
 - Eq. 3 is the lcx bed: P_lcx = V_lcx / C_lcx + P_sqz (printed as P_lca, C_lca).
-- Eqs. 6-16: a flow is "forward" (towards the right atrium) when its upstream pressure is at
-  least the downstream one, with the plain resistance; otherwise "backward" with
-  R + beta V^-2, V the volume of the capillary bed it touches (Eqs. 11-14) or of the veins
-  (Eqs. 15, 16). Eq. 16 (Q_ex, with the offset P_venoff) is switched the same way: plain R_ex
-  forward, R_ex + beta V_ven^-2 backward. Each direction is a mode with an event.
+- Eqs. 6-16 as printed: the plain R holds for flows "to the coronary capillaries"
+  (P_lca >= P_lcx, P_lca >= P_lad, P_ven >= P_lcx, P_ven >= P_lad, P_ra >= P_ven), and
+  R + beta V^-2 for flows "from the coronary capillaries" (the opposite conditions, with
+  Eqs. 15-16 in that group): the volume-dependent resistance acts when blood leaves a
+  compartment, V the volume of the compartment it leaves. So Q_x1 is plain forward and
+  R_x1 + beta V_x^-2 backward; Q_x2 is R_x2 + beta V_x^-2 forward (to the veins) and plain
+  backward; Q_ven is R_ven + beta V_ven^-2 forward (to the right atrium) and plain backward.
+  Each of these five is a mode with an event. Eq. 16 is printed only with beta, so Q_ex
+  (offset P_venoff) is not switched: R_ex + beta V_ven^-2 in both directions.
 - Each capillary bed has an unstressed volume V0 (0 gives the paper's Eq. 3 exactly); V in
   beta V^-2 is floored at V_FLOOR so the collapsed-vessel resistance stays finite.
 
@@ -34,7 +38,7 @@ Readings of the typeset equations (subscripts are garbled in the source):
 | C_lcx, C_lad | ml/mmHg | capillary compliances |
 | V0_lcx, V0_lad | ml | capillary unstressed volumes |
 | k_sqz | 1 | squeeze: P_sqz = k_sqz P_lv |
-| beta | mmHg*s*ml | backward volume-dependent resistance |
+| beta | mmHg*s*ml | volume-dependent resistance of outflow from a compartment |
 | chi_ven | ml/mmHg | venous compliance scale |
 | sigma | 1/ml | venous exponent |
 | V_ven0 | ml | venous reference volume |
@@ -55,13 +59,16 @@ from hemofmu.components.base import Component, ParameterSpec, Scope
 V_FLOOR = 1e-3  # ml: floor of V in beta V^-2
 
 
-def directional_flow(c: Scope, name: str, upstream: ca.SX, downstream: ca.SX,
-                     resistance: ca.SX, backward_extra: ca.SX) -> ca.SX:
-    """Flow (ml/s) with resistance R forward and R + backward_extra backward (Eqs. 6-16)."""
+def switched_flow(c: Scope, name: str, upstream: ca.SX, downstream: ca.SX,
+                  forward_resistance: ca.SX, backward_resistance: ca.SX) -> ca.SX:
+    """Flow (ml/s) upstream -> downstream through a resistance (mmHg*s/ml) per direction.
+
+    Forward (upstream >= downstream) and backward are the two values of a mode with an event.
+    """
     forward = c.mode(f"{name}.forward", f"1 when {name} flows downstream")
     drop = upstream - downstream
     c.guard(forward, drop)
-    flow = drop / ca.if_else(forward > 0.5, resistance, resistance + backward_extra)
+    flow = drop / ca.if_else(forward > 0.5, forward_resistance, backward_resistance)
     c.output(name, flow, "ml/s")
     return flow
 
@@ -80,7 +87,7 @@ class CoronaryCirculation(Component):
         ParameterSpec("V0_lcx", "ml", "lcx unstressed volume", positive=False),
         ParameterSpec("V0_lad", "ml", "lad unstressed volume", positive=False),
         ParameterSpec("k_sqz", "1", "squeeze fraction of LV pressure", positive=False),
-        ParameterSpec("beta", "mmHg*s*ml", "backward volume-dependent resistance",
+        ParameterSpec("beta", "mmHg*s*ml", "volume-dependent outflow resistance",
                       positive=False),
         ParameterSpec("chi_ven", "ml/mmHg", "venous compliance scale"),
         ParameterSpec("sigma", "1/ml", "venous exponent", positive=False),
@@ -102,16 +109,21 @@ class CoronaryCirculation(Component):
         p_ven = v_ven / p["chi_ven"] * ca.exp(p["sigma"] * (v_ven - p["V_ven0"]))
         p_ra = sinus.p
 
-        def collapse(volume: ca.SX) -> ca.SX:
-            return p["beta"] / ca.fmax(volume, V_FLOOR) ** 2
+        def leaving(resistance: ca.SX, volume: ca.SX) -> ca.SX:
+            """R + beta V^-2 (mmHg*s/ml) for blood leaving the compartment of volume V."""
+            return resistance + p["beta"] / ca.fmax(volume, V_FLOOR) ** 2
 
-        q_lcx1 = directional_flow(c, "Q_lcx1", p_lca, p_lcx, p["R_lcx1"], collapse(v_lcx))
-        q_lad1 = directional_flow(c, "Q_lad1", p_lca, p_lad, p["R_lad1"], collapse(v_lad))
-        q_lcx2 = directional_flow(c, "Q_lcx2", p_lcx, p_ven, p["R_lcx2"], collapse(v_lcx))
-        q_lad2 = directional_flow(c, "Q_lad2", p_lad, p_ven, p["R_lad2"], collapse(v_lad))
-        q_ven = directional_flow(c, "Q_ven", p_ven, p_ra, p["R_ven"], collapse(v_ven))
-        q_ex = directional_flow(c, "Q_ex", p_ven + p["P_venoff"], thebesian.p, p["R_ex"],
-                                collapse(v_ven))
+        q_lcx1 = switched_flow(c, "Q_lcx1", p_lca, p_lcx, p["R_lcx1"],
+                               leaving(p["R_lcx1"], v_lcx))
+        q_lad1 = switched_flow(c, "Q_lad1", p_lca, p_lad, p["R_lad1"],
+                               leaving(p["R_lad1"], v_lad))
+        q_lcx2 = switched_flow(c, "Q_lcx2", p_lcx, p_ven, leaving(p["R_lcx2"], v_lcx),
+                               p["R_lcx2"])
+        q_lad2 = switched_flow(c, "Q_lad2", p_lad, p_ven, leaving(p["R_lad2"], v_lad),
+                               p["R_lad2"])
+        q_ven = switched_flow(c, "Q_ven", p_ven, p_ra, leaving(p["R_ven"], v_ven), p["R_ven"])
+        q_ex = (p_ven - thebesian.p + p["P_venoff"]) / leaving(p["R_ex"], v_ven)
+        c.output("Q_ex", q_ex, "ml/s")
         q_art = q_lcx1 + q_lad1
         c.residual(p_lca - (inlet.p - p["R_lca"] * q_art))
         c.residual(inlet.q - q_art)
