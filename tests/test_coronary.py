@@ -19,7 +19,7 @@ from hemofmu.runner import Run, run_scenario
 from hemofmu.scenarios import UNITS
 
 VALUES = {"R_lca": 1.8, "R_lcx1": 33.0, "R_lad1": 30.0, "R_lcx2": 12.0, "R_lad2": 11.0,
-          "C_lcx": 0.025, "C_lad": 0.03, "V0_lcx": 4.0, "V0_lad": 3.0, "k_sqz": 0.75,
+          "C_lcx": 0.025, "C_lad": 0.03, "k_sqz": 0.75,
           "beta": 60.0, "chi_ven": 2.25, "sigma": 0.6, "V_ven0": 12.0, "R_ven": 1.0, "R_ex": 6.0,
           "P_venoff": 1.5}
 
@@ -44,8 +44,8 @@ def block() -> tuple[Scope, ca.Function, list[str]]:
 SWITCHED = ("Q_lcx1", "Q_lad1", "Q_lcx2", "Q_lad2", "Q_ven")
 # Hand-built states (V_lcx, V_lad, V_ven in ml; P_lca, P_ra, P_lv in mmHg) in which every
 # switched flow runs "to the coronary capillaries" (paper Eqs. 6-10) or "from" them (11-15).
-TO_CAPILLARIES = ((4.9, 3.8, 16.0), 85.0, 90.0, 0.0)
-FROM_CAPILLARIES = ((5.0, 4.5, 12.5), 40.0, 4.0, 120.0)
+TO_CAPILLARIES = ((0.9, 0.8, 16.0), 85.0, 90.0, 0.0)
+FROM_CAPILLARIES = ((1.0, 0.5, 12.5), 40.0, 4.0, 120.0)
 
 
 def evaluate(block, volumes, p_lca, p_il, p_ra, p_lv) -> dict[str, float]:
@@ -67,12 +67,12 @@ def evaluate(block, volumes, p_lca, p_il, p_ra, p_lv) -> dict[str, float]:
 
 
 def test_pressures_follow_eqs_3_to_5(block) -> None:
-    v_lcx, v_lad, v_ven, p_lv = 6.0, 5.0, 13.0, 100.0
+    v_lcx, v_lad, v_ven, p_lv = 2.0, 1.0, 13.0, 100.0
     out = evaluate(block, [v_lcx, v_lad, v_ven], 90.0, 95.0, 4.0, p_lv)
     squeeze = VALUES["k_sqz"] * p_lv
     assert out["P_sqz"] == pytest.approx(squeeze)
-    assert out["P_lcx"] == pytest.approx((v_lcx - 4.0) / 0.025 + squeeze)
-    assert out["P_lad"] == pytest.approx((v_lad - 3.0) / 0.03 + squeeze)
+    assert out["P_lcx"] == pytest.approx(v_lcx / 0.025 + squeeze)
+    assert out["P_lad"] == pytest.approx(v_lad / 0.03 + squeeze)
     assert out["P_ven"] == pytest.approx(v_ven / 2.25 * np.exp(0.6 * (v_ven - 12.0)))
 
 
@@ -104,7 +104,7 @@ def test_direction_rule_as_printed_eqs_6_to_16(block, state) -> None:
 
 
 def test_volume_balances_eqs_17_to_19(block) -> None:
-    out = evaluate(block, [5.0, 4.5, 12.5], 85.0, 90.0, 4.0, 10.0)
+    out = evaluate(block, [1.5, 1.2, 12.5], 85.0, 90.0, 4.0, 10.0)
     assert out["dV"][0] == pytest.approx(out["Q_lcx1"] - out["Q_lcx2"])
     assert out["dV"][1] == pytest.approx(out["Q_lad1"] - out["Q_lad2"])
     assert out["dV"][2] == pytest.approx(out["Q_lcx2"] + out["Q_lad2"] - out["Q_ven"] - out["Q_ex"])
@@ -112,7 +112,7 @@ def test_volume_balances_eqs_17_to_19(block) -> None:
 
 def test_collapsed_bed_resistance_is_finite(block) -> None:
     """A bed emptied to V = 0 that blood leaves both ways: beta V^-2 is floored at V_FLOOR."""
-    out = evaluate(block, [0.0, 4.5, 12.5], 40.0, 45.0, 4.0, 300.0)
+    out = evaluate(block, [0.0, 1.2, 12.5], 40.0, 45.0, 4.0, 120.0)
     assert out["P_lcx"] > 40.0 and out["P_lcx"] > out["P_ven"]
     collapsed = 60.0 / V_FLOOR**2
     assert out["Q_lcx1"] == pytest.approx((40.0 - out["P_lcx"]) / (33.0 + collapsed))

@@ -6,7 +6,7 @@
           │ P_lca (bifurcation)
      ┌────┴─────┐
   Q_lcx1      Q_lad1       forward R_x1 / backward R_x1 + beta V_x^-2   Eqs. 6, 7, 11, 12
-  [lcx bed]   [lad bed]    P_x = (V_x - V0_x) / C_x + P_sqz, P_sqz = k_sqz P_lv   Eqs. 3, 4
+  [lcx bed]   [lad bed]    P_x = V_x / C_x + P_sqz, P_sqz = k_sqz P_lv   Eqs. 3, 4
   Q_lcx2      Q_lad2       forward R_x2 + beta V_x^-2 / backward R_x2   Eqs. 8, 9, 13, 14
      └────┬─────┘
           │ P_ven = V_ven / chi_ven exp(sigma (V_ven - V_ven0))          Eq. 5
@@ -27,8 +27,8 @@ Readings of the typeset equations (subscripts are garbled in the source):
   backward; Q_ven is R_ven + beta V_ven^-2 forward (to the right atrium) and plain backward.
   Each of these five is a mode with an event. Eq. 16 is printed only with beta, so Q_ex
   (offset P_venoff) is not switched: R_ex + beta V_ven^-2 in both directions.
-- Each capillary bed has an unstressed volume V0 (0 gives the paper's Eq. 3 exactly); V in
-  beta V^-2 is floored at V_FLOOR so the collapsed-vessel resistance stays finite.
+- Eqs. 3-4 have no unstressed volume; V in beta V^-2 is floored at V_FLOOR so the
+  collapsed-vessel resistance stays finite.
 
 | parameter | unit | meaning |
 |---|---|---|
@@ -36,7 +36,6 @@ Readings of the typeset equations (subscripts are garbled in the source):
 | R_lcx1, R_lad1 | mmHg*s/ml | capillary inflow resistances |
 | R_lcx2, R_lad2 | mmHg*s/ml | capillary outflow resistances |
 | C_lcx, C_lad | ml/mmHg | capillary compliances |
-| V0_lcx, V0_lad | ml | capillary unstressed volumes |
 | k_sqz | 1 | squeeze: P_sqz = k_sqz P_lv |
 | beta | mmHg*s*ml | volume-dependent resistance of outflow from a compartment |
 | chi_ven | ml/mmHg | venous compliance scale |
@@ -84,8 +83,6 @@ class CoronaryCirculation(Component):
         ParameterSpec("R_lad2", "mmHg*s/ml", "lad outflow resistance"),
         ParameterSpec("C_lcx", "ml/mmHg", "lcx capillary compliance"),
         ParameterSpec("C_lad", "ml/mmHg", "lad capillary compliance"),
-        ParameterSpec("V0_lcx", "ml", "lcx unstressed volume", positive=False),
-        ParameterSpec("V0_lad", "ml", "lad unstressed volume", positive=False),
         ParameterSpec("k_sqz", "1", "squeeze fraction of LV pressure", positive=False),
         ParameterSpec("beta", "mmHg*s*ml", "volume-dependent outflow resistance",
                       positive=False),
@@ -100,12 +97,12 @@ class CoronaryCirculation(Component):
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         inlet, sinus, thebesian = c.port("inlet"), c.port("sinus"), c.port("thebesian")
         squeeze = p["k_sqz"] * c.signal_in("P_lv", "mmHg")
-        v_lcx = c.state("V_lcx", "ml", p["V0_lcx"] + p["C_lcx"] * 60.0, "lcx bed volume")
-        v_lad = c.state("V_lad", "ml", p["V0_lad"] + p["C_lad"] * 60.0, "lad bed volume")
+        v_lcx = c.state("V_lcx", "ml", p["C_lcx"] * 60.0, "lcx bed volume")
+        v_lad = c.state("V_lad", "ml", p["C_lad"] * 60.0, "lad bed volume")
         v_ven = c.state("V_ven", "ml", p["V_ven0"], "coronary venous volume")
         p_lca = c.algebraic("P_lca", "mmHg", start=90.0, description="bifurcation pressure")
-        p_lcx = (v_lcx - p["V0_lcx"]) / p["C_lcx"] + squeeze
-        p_lad = (v_lad - p["V0_lad"]) / p["C_lad"] + squeeze
+        p_lcx = v_lcx / p["C_lcx"] + squeeze
+        p_lad = v_lad / p["C_lad"] + squeeze
         p_ven = v_ven / p["chi_ven"] * ca.exp(p["sigma"] * (v_ven - p["V_ven0"]))
         p_ra = sinus.p
 
