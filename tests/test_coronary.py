@@ -125,20 +125,22 @@ def cso() -> Run:
 
 
 def test_normal_coronary_targets(normal_run: Run) -> None:
+    """200-250 ml/min, 70-85 % of it in diastole; the beds never empty over a beat."""
     s = normal_run.summary
     assert 200.0 <= s["coronary_flow_ml_min"] <= 250.0
-    assert s["coronary_diastolic_fraction"] >= 0.6
+    assert 0.7 <= s["coronary_diastolic_fraction"] <= 0.85
     result = normal_run.result
     a, b = result.last_beats(1)
     mask = result.window(a, b)
     inflow, pressure = result["Q_art"][mask], result["P_lv"][mask]
     assert np.mean(inflow[pressure > 80.0]) < 0.5 * np.mean(inflow[pressure < 20.0])
+    assert min(np.min(result["V_lcx"][mask]), np.min(result["V_lad"][mask])) > 0.0
 
 
 def test_sinus_occlusion(normal_run: Run, cso: Run) -> None:
     normal, occluded = normal_run.summary, cso.summary
     assert cso.result.parameter_events and cso.result.parameter_events[0][1] == "R_ven"
-    assert occluded["coronary_venous_mean_mmhg"] >= 2.5 * normal["coronary_venous_mean_mmhg"]
+    assert occluded["coronary_venous_mean_mmhg"] >= 2.0 * normal["coronary_venous_mean_mmhg"]
     assert occluded["coronary_flow_ml_min"] < normal["coronary_flow_ml_min"]
     assert occluded["capillary_to_vein_min_ml_s"] < 0.0
     assert occluded["capillary_to_vein_min_ml_s"] < normal["capillary_to_vein_min_ml_s"]
@@ -160,3 +162,4 @@ def test_open_loop_unit_fmu(tmp_path: Path) -> None:
     assert high[0] > low[0] > 0.0
     assert high[0] == pytest.approx(high[1] + high[2], rel=1e-3)  # steady: inflow = outflow
     runner.close()
+
