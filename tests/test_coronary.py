@@ -13,6 +13,7 @@ from fmpy.validation import validate_fmu
 from hemofmu.codegen.build import build_fmu, scenario_spec
 from hemofmu.components.base import Scope
 from hemofmu.components.coronary import V_FLOOR, CoronaryCirculation
+from hemofmu.fig5 import PERFUSION_LEVELS, fig5
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.runner import Run, run_scenario
@@ -163,3 +164,15 @@ def test_open_loop_unit_fmu(tmp_path: Path) -> None:
     assert high[0] == pytest.approx(high[1] + high[2], rel=1e-3)  # steady: inflow = outflow
     runner.close()
 
+
+def test_fig5_table_inflow_equals_outflow(normal_run: Run, tmp_path: Path) -> None:
+    """Fig. 5's per-level means, over whole settled beats: inflow = capillary-to-vein outflow."""
+    table = fig5(normal_run.result, tmp_path)
+    assert (tmp_path / "fig5_coronary.png").is_file()
+    for rows in table.values():
+        assert [row["perfusion_mmhg"] for row in rows] == list(PERFUSION_LEVELS)
+        for row in rows:
+            assert row["capillary_to_vein_mean_ml_s"] == pytest.approx(
+                row["coronary_inflow_mean_ml_s"], rel=5e-3)
+    for normal, occluded in zip(table["normal"], table["occlusion"], strict=True):
+        assert occluded["coronary_venous_mean_mmhg"] > normal["coronary_venous_mean_mmhg"]

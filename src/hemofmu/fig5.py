@@ -4,10 +4,13 @@ The open-loop coronary unit FMU (models/units/coronary.toml) is driven by a co-s
 master: the LV pressure P_lv(t) and the shape of the aortic pressure are one steady beat of
 the closed-loop `normal` run, repeated; the perfusion (aortic) pressure P_il steps through
 mean levels; P_ra is held. Panel A: normal sinus resistance; B: coronary sinus occlusion.
+The per-level table averages over the whole beats of each level once the unit has settled,
+so that at steady state the mean inflow equals the mean capillary-to-vein outflow.
 """
 
 from __future__ import annotations
 
+import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +26,7 @@ from hemofmu.scenarios import UNITS
 
 PERFUSION_LEVELS = (60.0, 80.0, 100.0, 120.0, 140.0)  # mmHg, mean aortic pressure
 SECONDS_PER_LEVEL = 8.0
+SETTLE = 4.0  # s after each level step before the whole-beat averages start
 COMM_STEP = 1e-3  # s: inputs are held over a communication step
 RIGHT_ATRIAL = 4.0  # mmHg
 OCCLUDED_R_VEN = 1e9  # mmHg*s/ml
@@ -36,9 +40,14 @@ class Beat:
     p_lv: np.ndarray
     p_as: np.ndarray
 
+    @property
+    def period(self) -> float:
+        """Length of the repeated beat (s)."""
+        return float(self.t[-1])
+
     def at(self, time: float) -> tuple[float, float]:
         """(P_lv, P_as - mean P_as) at `time`, the beat repeated."""
-        phase = time % self.t[-1]
+        phase = time % self.period
         lv = float(np.interp(phase, self.t, self.p_lv))
         pulse = float(np.interp(phase, self.t, self.p_as)) - float(np.mean(self.p_as))
         return lv, pulse
@@ -72,12 +81,14 @@ def drive(fmu: Path, beat: Beat, r_ven: float) -> dict[str, np.ndarray]:
             "Q_cap_to_vein": data[:, 3] + data[:, 4], "Q_art": data[:, 5], "P_ven": data[:, 6]}
 
 
-def level_summary(run: dict[str, np.ndarray]) -> list[dict[str, float]]:
-    """Per perfusion level, over its last 3 s: mean and min capillary-to-vein flow (ml/s)."""
+def level_summary(run: dict[str, np.ndarray], period: float) -> list[dict[str, float]]:
+    """Per perfusion level, over its whole beats (period s) from SETTLE s after the step:
+    mean and min capillary-to-vein flow, mean inflow (ml/s), mean venous pressure (mmHg)."""
     rows = []
     for k, level in enumerate(PERFUSION_LEVELS):
-        end = (k + 1) * SECONDS_PER_LEVEL
-        mask = (run["t"] > end - 3.0) & (run["t"] <= end)
+        first = math.ceil((k * SECONDS_PER_LEVEL + SETTLE) / period - 1e-9) * period
+        last = math.floor((k + 1) * SECONDS_PER_LEVEL / period + 1e-9) * period
+        mask = (run["t"] > first + 1e-9) & (run["t"] <= last + 1e-9)
         rows.append({"perfusion_mmhg": level,
                      "capillary_to_vein_mean_ml_s": float(np.mean(run["Q_cap_to_vein"][mask])),
                      "capillary_to_vein_min_ml_s": float(np.min(run["Q_cap_to_vein"][mask])),
@@ -115,5 +126,6 @@ def fig5(normal: Result, out: Path) -> dict[str, list[dict[str, float]]]:
                 "B: coronary sinus occlusion (R_ven = 1e9)": drive(fmu, beat, OCCLUDED_R_VEN)}
     out.mkdir(parents=True, exist_ok=True)
     plot(runs, out / "fig5_coronary.png")
-    return {"normal": level_summary(next(iter(runs.values()))),
-            "occlusion": level_summary(list(runs.values())[1])}
+    normal_run, occluded_run = runs.values()
+    return {"normal": level_summary(normal_run, beat.period),
+            "occlusion": level_summary(occluded_run, beat.period)}

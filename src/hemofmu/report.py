@@ -39,11 +39,13 @@ def index_table(runs: dict[str, Run]) -> str:
 
 
 def fig5_markdown(table: dict[str, list[dict[str, float]]]) -> str:
-    """The Fig. 5 per-level table: mean and minimum capillary-to-vein flow, venous pressure."""
-    lines = ["| perfusion, mmHg | condition | Q_cap->vein mean, ml/s | min, ml/s "
-             "| P_ven mean, mmHg |", "|---|---|---|---|---|"]
+    """The Fig. 5 per-level table: mean inflow, mean and minimum capillary-to-vein flow,
+    venous pressure."""
+    lines = ["| perfusion, mmHg | condition | Q_art mean, ml/s | Q_cap->vein mean, ml/s "
+             "| min, ml/s | P_ven mean, mmHg |", "|---|---|---|---|---|---|"]
     for condition, rows in table.items():
         lines += [f"| {r['perfusion_mmhg']:.0f} | {condition} | "
+                  f"{r['coronary_inflow_mean_ml_s']:.3f} | "
                   f"{r['capillary_to_vein_mean_ml_s']:.3f} | {r['capillary_to_vein_min_ml_s']:.3f}"
                   f" | {r['coronary_venous_mean_mmhg']:.2f} |" for r in rows]
     return "\n".join(lines)
