@@ -55,3 +55,18 @@ def lhf_run() -> Run:
 def rhf_run() -> Run:
     """Right heart failure simulated to periodic steady state."""
     return run_scenario("rhf", show_progress=False)
+
+
+@pytest.fixture(scope="session")
+def cso_run() -> Run:
+    """Coronary sinus occlusion simulated to periodic steady state."""
+    return run_scenario("cso", show_progress=False)
+
+
+ASSISTED = ("lvad", "lvad_start", "rvad", "lvad_co", "lvad_counter", "lvad_apex", "bivad")
+
+
+@pytest.fixture(scope="session")
+def assisted() -> dict[str, Run]:
+    """The pump scenarios through their compiled FMUs, to periodic steady state."""
+    return {name: run_scenario(name, show_progress=False, solver="fmu") for name in ASSISTED}

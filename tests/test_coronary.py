@@ -16,7 +16,7 @@ from hemofmu.components.coronary import V_FLOOR, CoronaryCirculation
 from hemofmu.fig5 import PERFUSION_LEVELS, fig5
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import load_model
-from hemofmu.runner import Run, run_scenario
+from hemofmu.runner import Run
 from hemofmu.scenarios import UNITS
 
 VALUES = {"R_lca": 1.8, "R_lcx1": 33.0, "R_lad1": 30.0, "R_lcx2": 12.0, "R_lad2": 11.0,
@@ -121,8 +121,8 @@ def test_collapsed_bed_resistance_is_finite(block) -> None:
 
 
 @pytest.fixture(scope="module")
-def cso() -> Run:
-    return run_scenario("cso", show_progress=False)
+def cso(cso_run: Run) -> Run:
+    return cso_run
 
 
 def test_normal_coronary_targets(normal_run: Run) -> None:

@@ -26,7 +26,7 @@ from hemofmu.coupling import Fmus, compare
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.periodic import common_period_beats
-from hemofmu.runner import Run, run_scenario
+from hemofmu.runner import Run
 from hemofmu.scenarios import UNITS
 from hemofmu.simulate import Experiment, simulate
 
@@ -103,12 +103,6 @@ def test_elastance_chamber() -> None:
     value = chamber(residual, V=50.0, blood_p=0.0, activation=0.25, E_max=3.0, E_min=0.2, V0=5.0,
                     P_act=180.0, P_pas=-20.0)
     assert value == pytest.approx(-((0.2 + 2.8 * 0.25) * 45.0 + 180.0 * 0.25 - 20.0 * 0.75))
-
-
-@pytest.fixture(scope="module")
-def assisted() -> dict[str, Run]:
-    return {name: run_scenario(name, show_progress=False, solver="fmu")
-            for name in ("lvad", "rvad", "lvad_co", "lvad_counter", "lvad_apex", "bivad")}
 
 
 def test_lvad_against_lhf(assisted: dict[str, Run], lhf_run: Run) -> None:

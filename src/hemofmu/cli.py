@@ -97,6 +97,33 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_lock_references(args: argparse.Namespace) -> int:
+    """Re-run scenarios with the reference solver; store their summaries and the README table."""
+    from hemofmu.output.locked import (
+        load_locked,
+        readme_table,
+        replace_between_markers,
+        write_locked,
+    )
+    from hemofmu.runner import run_scenario
+    from hemofmu.scenarios import models_root
+
+    names = args.scenarios or scenario_names()
+    unknown = sorted(set(names) - set(scenario_names()))
+    if unknown:
+        raise InputError("lock-references", unknown[0], "unknown scenario")
+    folder = models_root().parent / "tests" / "reference"
+    for name in names:
+        path = write_locked(folder, name, run_scenario(name).summary,
+                            "reference (CasADi IDAS, rtol 1e-9, events located)")
+        print(f"wrote {path}")
+    readme = models_root().parent / "README.md"
+    readme.write_text(replace_between_markers(readme.read_text(),
+                                              readme_table(load_locked(folder))))
+    print(f"updated {readme}")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of the `hemofmu` command."""
     top = argparse.ArgumentParser(prog="hemofmu", description=__doc__)
@@ -120,6 +147,10 @@ def parser() -> argparse.ArgumentParser:
     fitting.add_argument("--write", action="store_true",
                          help="store the fitted values in models/parameters/")
     fitting.set_defaults(func=cmd_fit_vad)
+    lock = sub.add_parser("lock-references", help="store the reference solver's summaries in "
+                          "tests/reference/ and the README's table of indices")
+    lock.add_argument("scenarios", nargs="*", help="default: every scenario")
+    lock.set_defaults(func=cmd_lock_references)
     demo = sub.add_parser("demo", help="simulate every scenario and write a report")
     demo.add_argument("--out", default="out")
     demo.set_defaults(func=cmd_demo)

@@ -1,0 +1,52 @@
+"""Locked reference results: every index of every scenario's stored reference summary
+(tests/reference/NAME.json, written by `hemofmu lock-references` from the reference solver)
+is reproduced within its stated tolerance, and the README's table is rendered from them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hemofmu.output.locked import (
+    README_BEGIN,
+    README_END,
+    load_locked,
+    locked_entries,
+    mismatches,
+    readme_table,
+)
+from hemofmu.runner import Run
+from hemofmu.scenarios import scenario_names
+
+ROOT = Path(__file__).parents[1]
+LOCKED = load_locked(ROOT / "tests" / "reference")
+REFERENCE_RUNS = ("normal", "lhf", "rhf", "cso")  # the others run through their kernels
+
+
+def test_every_scenario_is_locked() -> None:
+    assert set(LOCKED) == set(scenario_names())
+
+
+@pytest.mark.parametrize("name", sorted(LOCKED))
+def test_scenario_reproduces_its_locked_summary(name: str, request: pytest.FixtureRequest,
+                                                assisted: dict[str, Run]) -> None:
+    run = request.getfixturevalue(f"{name}_run") if name in REFERENCE_RUNS else assisted[name]
+    assert mismatches(run.summary, LOCKED[name]) == []
+
+
+def test_a_deviation_beyond_the_tolerance_is_reported() -> None:
+    summary = {"aortic_mean_mmhg": 91.7, "lv_ejection_fraction": 0.565,
+               "periodic_steady_state": True}
+    locked = locked_entries(summary)
+    assert mismatches({**summary, "aortic_mean_mmhg": 91.7 * 1.004}, locked) == []
+    assert mismatches({**summary, "aortic_mean_mmhg": 91.7 * 1.006}, locked) != []
+    assert mismatches({**summary, "periodic_steady_state": False}, locked) != []
+    assert mismatches({"aortic_mean_mmhg": 91.7}, locked) == ["lv_ejection_fraction: missing",
+                                                             "periodic_steady_state: missing"]
+
+
+def test_readme_table_is_rendered_from_the_locked_files() -> None:
+    text = (ROOT / "README.md").read_text()
+    block = text[text.index(README_BEGIN) + len(README_BEGIN):text.index(README_END)]
+    assert block.strip() == readme_table(LOCKED).strip()
