@@ -79,6 +79,18 @@ def test_summary_averages_only_the_last_beats() -> None:
     assert summarize(result)["aortic_systolic_mmhg"] == pytest.approx(115.0, abs=1e-3)
 
 
+def test_summary_averages_whole_pump_periods() -> None:
+    result = synthetic(beats=9)
+    result.common_period_beats = 3  # e.g. a 50 bpm pump against a 75 bpm heart
+    phase = result.t / (1.5 * PERIOD)  # the pump's phase (beats)
+    pulse = np.sin(2 * np.pi * phase)
+    result.signals.update(phi_vad=phase, Q_out=np.where(pulse > 0, 100.0 * pulse, 0.0))
+    summary = summarize(result)
+    assert summary["beats_averaged"] == 6
+    assert summary["vad_stroke_volume_ml"] == pytest.approx(100.0 * 1.5 * PERIOD / np.pi,
+                                                            rel=1e-4)
+
+
 def test_summary_skips_indices_whose_signal_is_missing() -> None:
     result = synthetic()
     del result.signals["V_rv"]

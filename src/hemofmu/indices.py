@@ -139,13 +139,16 @@ def per_beat(result: Result, signals: tuple[str, ...], stat: BeatStat,
 def summarize(result: Result, beats: int = 5) -> dict[str, float | bool | int]:
     """The summary.json indices, averaged over the last `beats` complete beats.
 
-    With an asynchronous pump the average covers at least one common period of heart and
-    pump (`result.common_period_beats`), so every phase relation is weighted equally.
+    With an asynchronous pump the average covers whole common periods of heart and pump
+    (`result.common_period_beats`; `beats` rounded up to a multiple, as many as the run
+    holds), so every phase relation is weighted equally and the window holds whole pump beats.
     """
     complete = len(result.beat_starts) - 1
     if complete < 1:
         raise ValueError("the run holds no complete beat; simulate at least one heartbeat")
-    beats = min(max(beats, result.common_period_beats), complete)
+    period = result.common_period_beats
+    beats = min(-(-beats // period), max(complete // period, 1)) * period
+    beats = min(beats, complete)
     a, b = result.last_beats(beats)
     summary: dict[str, float | bool | int] = {"heart_rate_bpm": 60.0 * beats / (b - a)}
     for key, (signal, stat) in BEAT_INDICES.items():
