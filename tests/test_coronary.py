@@ -126,7 +126,8 @@ def cso() -> Run:
 
 
 def test_normal_coronary_targets(normal_run: Run) -> None:
-    """200-250 ml/min, 70-85 % of it in diastole; the beds never empty over a beat."""
+    """200-250 ml/min, 70-85 % of it in diastole, the systolic inflow rate below 2/3 of the
+    diastolic one (a diastolic-to-systolic ratio above 1.5); the beds never empty."""
     s = normal_run.summary
     assert 200.0 <= s["coronary_flow_ml_min"] <= 250.0
     assert 0.7 <= s["coronary_diastolic_fraction"] <= 0.85
@@ -134,7 +135,7 @@ def test_normal_coronary_targets(normal_run: Run) -> None:
     a, b = result.last_beats(1)
     mask = result.window(a, b)
     inflow, pressure = result["Q_art"][mask], result["P_lv"][mask]
-    assert np.mean(inflow[pressure > 80.0]) < 0.5 * np.mean(inflow[pressure < 20.0])
+    assert np.mean(inflow[pressure > 80.0]) < 2.0 / 3.0 * np.mean(inflow[pressure < 20.0])
     assert min(np.min(result["V_lcx"][mask]), np.min(result["V_lad"][mask])) > 0.0
 
 

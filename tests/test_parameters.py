@@ -22,7 +22,9 @@ AO_R_OPEN = ('R_open = { value = 1.0e-3, unit = "mmHg*s/ml", '
              'R_closed = { value = 1.0e5, unit = "mmHg*s/ml", source = "assumed: tight valve (L)" }'
              '\n\n[values.SAC.arteries]')
 LV_EMAX = 'Emax = { value = 2.95, unit = "mmHg/ml", source = "Ursino 1998 (E_max,lv)" }'
-CC_R_EX = 'R_ex = { value = 6.0, unit = "mmHg*s/ml", source = "PARAMETERS.md s.4 (L)" }'
+CC_R_EX = ('R_ex = { value = 4.92, unit = "mmHg*s/ml", source = "PARAMETERS.md s.4 (6.0), '
+           'x0.82 with the other coronary resistances; sets the venous pressure under sinus '
+           'occlusion (L)" }')
 
 
 def parameter_file(root: Path) -> Path:
