@@ -177,7 +177,12 @@ class State:
 
 
 def _locate(solver: ReferenceSolver, s: State, h: float, tol: float) -> State:
-    """Illinois regula falsi for the first guard zero in (s.t, s.t + h]: the state just past it."""
+    """Illinois regula falsi for the first guard zero in (s.t, s.t + h]: the state just past it.
+
+    The trial integrations restart IDAS from the output point s, whose algebraics are only as
+    consistent as the integrator left them; they are re-solved first, as after an event."""
+    s = s.moved(s.t, s.x, solver.consistent_z(s.t, s.x, s.z, s.u, s.p, s.m))
+
     def phi(dt: float) -> tuple[float, np.ndarray, np.ndarray]:
         x, z = solver.advance(s.t, dt, s.x, s.z, s.u, s.p, s.m, 1)
         return float(np.min(solver.signed_guards(s.t + dt, x[:, 0], z[:, 0], s.u, s.p, s.m))), \
