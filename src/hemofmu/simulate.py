@@ -218,11 +218,16 @@ def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol
                 crossed = k
                 break
             trace.add(times[k], xs[:, k], zs[:, k], s.p, s.m)
+        # a restart from an output point re-solves z: IDAS's z there is consistent only to
+        # its error test, and IDAS (calc_ic off) can fail from it (lvad_apex at 20.002 s)
         if crossed is None:  # the whole span (maybe shortened by a retry) is clean
-            s = State(times[-1], xs[:, -1], zs[:, -1], s.u, s.p, s.m)
+            z = solver.consistent_z(times[-1], xs[:, -1], zs[:, -1], s.u, s.p, s.m)
+            s = State(times[-1], xs[:, -1], z, s.u, s.p, s.m)
             continue
         if crossed > 0:
-            s = State(times[crossed - 1], xs[:, crossed - 1], zs[:, crossed - 1], s.u, s.p, s.m)
+            k = crossed - 1
+            z = solver.consistent_z(times[k], xs[:, k], zs[:, k], s.u, s.p, s.m)
+            s = State(times[k], xs[:, k], z, s.u, s.p, s.m)
         s = _locate(solver, s, times[crossed] - s.t, tol)
         m, z = solver.consistent_modes(s.t, s.x, s.z, s.u, s.p, s.m)
         located += int(np.any(m != s.m))
