@@ -17,7 +17,6 @@ from hemofmu.components.vad import (
     ElastanceChamber,
     PneumaticChamber,
     PneumaticDriver,
-    StoppedCannulaValve,
     SynchronizedDriver,
 )
 from hemofmu.components.valves import Valve
@@ -61,7 +60,7 @@ def param_values(params: dict[str, ca.SX], **values: float) -> list[tuple[ca.SX,
 def test_registry_names_every_component_class() -> None:
     classes = (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
                PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
-               PneumaticChamber, ElastanceChamber, CannulaValve, StoppedCannulaValve)
+               PneumaticChamber, ElastanceChamber, CannulaValve)
     expected = {cls.__name__: cls for cls in classes}
     assert expected == REGISTRY
 

@@ -17,10 +17,10 @@ from hemofmu.components.vad import (
     P_ATM,
     Q_EPS,
     TAU_CLOSE,
+    CannulaValve,
     ElastanceChamber,
     PneumaticChamber,
     PneumaticDriver,
-    StoppedCannulaValve,
 )
 from hemofmu.coupling import Fmus, compare
 from hemofmu.fmu_simulate import FmuRunner
@@ -71,7 +71,7 @@ def test_driver_systole_window_and_pressure_lag() -> None:
 
 
 def test_cannula_valve_open_closed_and_guards() -> None:
-    valve = Evaluated(StoppedCannulaValve)
+    valve = Evaluated(CannulaValve)
     der, guard = valve.derivative("q"), valve.scope.guards[0]
     values = {"R": 0.04, "L": 0.03, "B": 1e-4, "inlet_p": 20.0, "outlet_p": -10.0, "q": 50.0,
               "room": 80.0}
@@ -100,9 +100,14 @@ def test_membrane_end_stops_and_isothermal_air() -> None:
 def test_elastance_chamber() -> None:
     chamber = Evaluated(ElastanceChamber)
     residual = chamber.scope.residuals[0]
+    stops = {"V_max": 80.0, "V_min": 2.0, "k_m": 1.0, "dV": 1.0}
     value = chamber(residual, V=50.0, blood_p=0.0, activation=0.25, E_max=3.0, E_min=0.2, V0=5.0,
-                    P_act=180.0, P_pas=-20.0)
-    assert value == pytest.approx(-((0.2 + 2.8 * 0.25) * 45.0 + 180.0 * 0.25 - 20.0 * 0.75))
+                    P_act=180.0, P_pas=-20.0, **stops)
+    stop = math.exp(50.0 - 80.0) - math.exp(2.0 - 50.0)
+    assert value == pytest.approx(-((0.2 + 2.8 * 0.25) * 45.0 + 180.0 * 0.25 - 20.0 * 0.75 + stop))
+    full = chamber(residual, V=83.0, blood_p=0.0, activation=1.0, E_max=0.0, E_min=0.0, V0=0.0,
+                   P_act=200.0, P_pas=-40.0, **stops)
+    assert full == pytest.approx(-(200.0 + math.exp(3.0)), rel=1e-3)  # the full-fill stop
 
 
 @pytest.fixture(scope="module")
@@ -114,11 +119,14 @@ def assisted() -> dict[str, Run]:
 def test_lvad_against_lhf(assisted: dict[str, Run], lhf_run: Run) -> None:
     lvad, lhf = assisted["lvad"].summary, lhf_run.summary
     assert lvad["periodic_steady_state"]
-    assert lvad["la_mean_mmhg"] <= lhf["la_mean_mmhg"] - 5.0
+    assert lvad["la_mean_mmhg"] <= 14.0
+    assert lvad["pa_mean_mmhg"] <= 0.85 * lhf["pa_mean_mmhg"]
     assert lvad["aortic_mean_mmhg"] >= lhf["aortic_mean_mmhg"] + 15.0
-    assert lvad["total_systemic_flow_l_min"] >= 4.5
+    assert 5.3 <= lvad["total_systemic_flow_l_min"] <= 6.2
     assert lvad["lv_edv_ml"] < lhf["lv_edv_ml"]
-    assert 50.0 <= lvad["vad_stroke_volume_ml"] <= 80.0
+    assert 72.0 <= lvad["vad_stroke_volume_ml"] <= 80.0  # full fill to full empty
+    assert lvad["vad_full_fill_beat_fraction"] >= 0.9
+    assert lvad["vad_full_empty_beat_fraction"] >= 0.9
     assert abs(lvad["blood_volume_drift_ml"]) < 1e-6 * lvad["blood_volume_ml"]
 
 

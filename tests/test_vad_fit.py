@@ -22,7 +22,17 @@ def test_ipopt_fit_converges_and_improves(report: dict) -> None:
     assert report["ipopt_status"] == "Solve_Succeeded"
     assert report["validation_rms_ml_s"] < 0.5 * report["initial_guess_rms_ml_s"]
     assert report["fit_rms_ml_s"] < 0.15 * report["target_peak_q_out_ml_s"]
-    assert report["target_stroke_volume_ml"] > 40.0
+    assert report["target_fill_fraction"] >= 1.0  # method 2 fills fully at the fitted point
+
+
+@pytest.mark.parametrize("point", ["fitted", "partial_fill"])
+def test_method1_matches_stroke_volume_and_waveform(report: dict, point: str) -> None:
+    at = report if point == "fitted" else report["partial_fill"]
+    if point == "partial_fill":
+        assert at["target_fill_fraction"] < 0.95  # method 2 does not fill fully there
+    sv1, sv2 = at["method1_stroke_volume_ml"], at["target_stroke_volume_ml"]
+    assert abs(sv1 - sv2) / sv2 <= 0.10
+    assert at["validation_rms_ml_s"] < 0.15 * at["target_peak_q_out_ml_s"]
 
 
 def test_written_parameter_file_passes_the_checks(report: dict, tmp_path: Path) -> None:

@@ -4,13 +4,17 @@ As the paper fits its first model with its optimiser, the chamber parameters of 
 (E_max, E_min, V0, P_act, P_pas) are identified here with CasADi's IPOPT:
 
 1. Target: the method-2 unit FMU on a mock loop (constant inflow and outflow pressures)
-   to periodic steady state; its last complete pump beat of Q_out, and the beat's mode
-   schedule (driver systole from the phase, each valve open while its flow is nonzero).
+   to periodic steady state at the driver's stored settings (the chamber fills and empties
+   fully); its last complete pump beat of Q_out, and the beat's mode schedule (driver
+   systole from the phase, each valve open while its flow is nonzero and the chamber short
+   of the end stop on its side, where the valve closes and its residual flow decays).
 2. Output-error NLP: method 1's ODE integrated by CVODES over the beat with the modes held
    to that schedule, the start state free but periodic (x(T) = x(0)); least squares on
-   Q_out at the sample points; exact gradients from CVODES sensitivities.
+   Q_out and Q_in at the sample points (Q_in carries the diastolic drive P_pas); exact
+   gradients from CVODES sensitivities.
 3. Validation: method 1 with the fitted values run through its own FMU, where its valves
-   switch on their own guards, against the same target.
+   switch on their own guards, against method 2 at the fitted operating point and at
+   PARTIAL_FILL (a faster rate and longer systole, where method 2 does not fill fully).
 """
 
 from __future__ import annotations
@@ -40,41 +44,54 @@ SETTLE = 12.0  # s on the mock loop before the beat that is fitted
 SAMPLE = 1e-3  # s
 OPEN_FLOW = 1e-3  # ml/s: a valve whose |flow| exceeds this is open
 MODE_NAMES = ("VAD.driver.systole", "VAD.inflow.open", "VAD.outflow.open")
+PARTIAL_FILL = {"BPM": 95.0, "SYS": 0.55}  # driver settings at which method 2 does not fill
 
 
 @dataclass(frozen=True)
 class Beat:
-    """One pump beat: times from its start (s), outflow (ml/s), modes per sample, start phase."""
+    """One pump beat: times from its start (s), inflow and outflow (ml/s), modes per sample,
+    start phase, largest chamber fill fraction (1 at the full-fill stop), start state."""
 
     t: np.ndarray
+    q_in: np.ndarray
     q_out: np.ndarray
     modes: np.ndarray  # samples x MODE_NAMES
     phase0: float
+    fill: float
+    start: dict[str, float]
+
+    @property
+    def stroke_volume(self) -> float:
+        """Outflow volume of the beat (ml)."""
+        return float(np.trapezoid(self.q_out, self.t))
 
 
-def run_unit(unit: str, values: dict[str, float], seconds: float) -> dict[str, np.ndarray]:
-    """A pump unit's FMU on the mock loop: t, Q_in, Q_out, phi_vad per SAMPLE."""
-    model = load_model(unit, folder=UNITS).with_values(values)
-    with tempfile.TemporaryDirectory(prefix="hemofmu-fit-") as scratch:
-        fmu = build_fmu(scenario_spec(model, "cs"), Path(scratch) / f"{unit}.fmu")
-        runner = FmuRunner(fmu, start_values=MOCK_LOOP)
-        rows = [[0.0, *runner.get(["Q_in", "Q_out", "phi_vad"])]]
-        for k in range(1, round(seconds / SAMPLE) + 1):
-            runner.step_to(k * SAMPLE)
-            rows.append([runner.time, *runner.get(["Q_in", "Q_out", "phi_vad"])])
-        runner.close()
-    data = np.array(rows)
-    return {"t": data[:, 0], "Q_in": data[:, 1], "Q_out": data[:, 2], "phi_vad": data[:, 3]}
+def unit_fmu(unit: str, folder: Path) -> Path:
+    """A pump unit's co-simulation FMU, built into `folder`."""
+    return build_fmu(scenario_spec(load_model(unit, folder=UNITS), "cs"), folder / f"{unit}.fmu")
 
 
-def last_beat(run: dict[str, np.ndarray], systole_fraction: float) -> Beat:
-    """The last complete pump beat of a run and its mode schedule."""
-    a, b = whole_beat_starts(run["phi_vad"])[-2:]
-    phase = run["phi_vad"][a:b + 1]
-    modes = np.column_stack([(phase - np.floor(phase[0] + 1e-9)) < systole_fraction,
-                             np.abs(run["Q_in"][a:b + 1]) > OPEN_FLOW,
-                             np.abs(run["Q_out"][a:b + 1]) > OPEN_FLOW]).astype(float)
-    return Beat(run["t"][a:b + 1] - run["t"][a], run["Q_out"][a:b + 1], modes, float(phase[0]))
+def last_beat(fmu: Path, values: dict[str, float], seconds: float) -> Beat:
+    """A pump unit's FMU on the mock loop with `values` set (SAMPLE steps for `seconds`):
+    its last complete pump beat and the beat's mode schedule."""
+    names = ["Q_in", "Q_out", "phi_vad", "fill_vad", "SYS", "V_vad", "P_pn"]
+    runner = FmuRunner(fmu, start_values={**MOCK_LOOP, **values})
+    rows = [[0.0, *runner.get(names)]]
+    for k in range(1, round(seconds / SAMPLE) + 1):
+        runner.step_to(k * SAMPLE)
+        rows.append([runner.time, *runner.get(names)])
+    runner.close()
+    t, q_in, q_out, phi, fill, systole, volume, pressure = np.array(rows).T
+    a, b = whole_beat_starts(phi)[-2:]
+    phase = phi[a:b + 1]
+    modes = np.column_stack([(phase - np.floor(phase[0] + 1e-9)) < systole[a],
+                             (np.abs(q_in[a:b + 1]) > OPEN_FLOW) & (fill[a:b + 1] < 1.0),
+                             (np.abs(q_out[a:b + 1]) > OPEN_FLOW) & (fill[a:b + 1] > 0.0)]
+                            ).astype(float)
+    start = {"VAD.chamber.V": volume[a], "VAD.driver.P_d": pressure[a],
+             "VAD.inflow.q": q_in[a], "VAD.outflow.q": q_out[a]}
+    return Beat(t[a:b + 1] - t[a], q_in[a:b + 1], q_out[a:b + 1], modes, float(phase[0]),
+                float(fill[a:b + 1].max()), start)
 
 
 def segments(beat: Beat) -> list[tuple[int, int]]:
@@ -109,7 +126,7 @@ def fit(beat: Beat) -> tuple[dict[str, float], dict[str, float]]:
     x = ca.MX.zeros(dae.x.numel())
     x[free] = start
     x[phase] = beat.phase0
-    q_out = dae.index("x", "VAD.outflow.q")
+    q_in, q_out = dae.index("x", "VAD.inflow.q"), dae.index("x", "VAD.outflow.q")
     errors, integrators = [], {}
     order = [dae.index("m", name) for name in MODE_NAMES]
     for i, j in segments(beat):
@@ -120,19 +137,19 @@ def fit(beat: Beat) -> tuple[dict[str, float], dict[str, float]]:
         out = integrators[points](x0=x, p=ca.vertcat(p, u, ca.DM(modes),
                                                     beat.t[i], beat.t[j] - beat.t[i]))
         errors.append(out["xf"][q_out, :].T - ca.DM(beat.q_out[i + 1:j + 1]))
+        errors.append(out["xf"][q_in, :].T - ca.DM(beat.q_in[i + 1:j + 1]))
         x = out["xf"][:, -1]
     residual = ca.vertcat(*errors)
     objective = ca.sumsqr(residual) / residual.numel()
     periodic = x[free] - start
     nlp = {"x": ca.vertcat(theta, start), "f": objective, "g": periodic}
     solver = ca.nlpsol("fit", "ipopt", nlp, {
-        "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-8,
+        "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-6,
         "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": 200})
     guess = list(INITIAL_GUESS)
     lower = [b[0] for b in BOUNDS] + [-np.inf] * len(free)
     upper = [b[1] for b in BOUNDS] + [np.inf] * len(free)
-    x0 = np.concatenate([guess, [40.0 if "V" in dae.x_names[k].split(".")[-1] else 0.0
-                                 for k in free]])
+    x0 = np.concatenate([guess, [beat.start[dae.x_names[k]] for k in free]])
     solution = solver(x0=x0, lbx=lower, ubx=upper, lbg=0.0, ubg=0.0)
     found = np.asarray(solution["x"]).ravel()[:len(FITTED)]
     values = {name: float(np.clip(v, lo, hi))  # IPOPT's interior slack, back onto the bounds
@@ -143,27 +160,37 @@ def fit(beat: Beat) -> tuple[dict[str, float], dict[str, float]]:
                     "ipopt_iterations": int(stats["iter_count"])}
 
 
+def compare(target: Beat, method1: Beat) -> dict[str, float]:
+    """Method 1 against method 2 over one pump beat: Q_out RMS, stroke volumes, fill."""
+    q_method1 = np.interp(target.t, method1.t, method1.q_out)
+    return {"validation_rms_ml_s": float(np.sqrt(np.mean((q_method1 - target.q_out) ** 2))),
+            "target_stroke_volume_ml": target.stroke_volume,
+            "method1_stroke_volume_ml": method1.stroke_volume,
+            "target_fill_fraction": target.fill, "method1_fill_fraction": method1.fill,
+            "target_peak_q_out_ml_s": float(target.q_out.max())}
+
+
 def fit_and_validate() -> dict:
-    """The whole identification: target, fit, validation with real switching."""
-    systole = float(load_model("polvad", folder=UNITS).value("SYS"))
-    target = last_beat(run_unit("polvad", {}, SETTLE), systole)
-    values, report = fit(target)
-    check = last_beat(run_unit("polvad_elastance", values, SETTLE), systole)
-    q_check = np.interp(target.t, check.t, check.q_out)
-    before = last_beat(run_unit("polvad_elastance", dict(zip(FITTED, INITIAL_GUESS, strict=True)),
-                                SETTLE), systole)
-    q_before = np.interp(target.t, before.t, before.q_out)
+    """The whole identification: target, fit, validation with real switching at the fitted
+    operating point and at PARTIAL_FILL."""
+    with tempfile.TemporaryDirectory(prefix="hemofmu-fit-") as scratch:
+        method2 = unit_fmu("polvad", Path(scratch))
+        method1 = unit_fmu("polvad_elastance", Path(scratch))
+        target = last_beat(method2, {}, SETTLE)
+        values, report = fit(target)
+        check = last_beat(method1, values, SETTLE)
+        before = last_beat(method1, dict(zip(FITTED, INITIAL_GUESS, strict=True)), SETTLE)
+        partial = compare(last_beat(method2, PARTIAL_FILL, SETTLE),
+                          last_beat(method1, {**values, **PARTIAL_FILL}, SETTLE))
     return {
         "fitted": {k.removeprefix("VAD.chamber."): v for k, v in values.items()},
         **report,
-        "validation_rms_ml_s": float(np.sqrt(np.mean((q_check - target.q_out) ** 2))),
-        "initial_guess_rms_ml_s": float(np.sqrt(np.mean((q_before - target.q_out) ** 2))),
-        "target_stroke_volume_ml": float(np.trapezoid(target.q_out, target.t)),
-        "method1_stroke_volume_ml": float(np.trapezoid(check.q_out, check.t)),
-        "target_peak_q_out_ml_s": float(target.q_out.max()),
+        **compare(target, check),
+        "initial_guess_rms_ml_s": compare(target, before)["validation_rms_ml_s"],
         "mock_loop_mmhg": MOCK_LOOP,
+        "partial_fill": {"settings": PARTIAL_FILL, **partial},
         "beat": {"t": target.t.tolist(), "q_out_method2": target.q_out.tolist(),
-                 "q_out_method1": q_check.tolist()},
+                 "q_out_method1": np.interp(target.t, check.t, check.q_out).tolist()},
     }
 
 

@@ -8,7 +8,6 @@ from hemofmu.components.vad import (
     ElastanceChamber,
     PneumaticChamber,
     PneumaticDriver,
-    StoppedCannulaValve,
     SynchronizedDriver,
 )
 from hemofmu.components.valves import Valve
@@ -25,6 +24,6 @@ REGISTRY: dict[str, type[Component]] = {
     cls.__name__: cls
     for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
                 PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver,
-                SynchronizedDriver, PneumaticChamber, ElastanceChamber, CannulaValve,
-                StoppedCannulaValve)
+                SynchronizedDriver, PneumaticChamber, ElastanceChamber,
+                CannulaValve)
 }

@@ -18,18 +18,21 @@ Method 2 (default), first-principles pneumatic chamber (PARAMETERS.md s.5):
     P_b = P_air + k_m [exp((V_b - V_max)/dV) - exp((V_min - V_b)/dV)]   membrane end stops
     dV_b/dt = Q_in - Q_out
 Method 1 (paper, first approach: "modify the shape of the elastance function"), elastance
-chamber driven by the driver's normalised pressure a = (P_d - P_min)/(P_max - P_min):
+chamber driven by the driver's normalised pressure a = (P_d - P_min)/(P_max - P_min), in the
+same housing (the membrane end stops of method 2):
     P_b = (E_min + (E_max - E_min) a)(V_b - V0) + P_act a + P_pas (1 - a)
+          + k_m [exp((V_b - V_max)/dV) - exp((V_min - V_b)/dV)]
     (a plain elastance cannot produce the chamber's near-constant ejection pressure nor its
-    diastolic vacuum; the two pressure terms carry them). Its parameters are fitted to
-    method 2 (hemofmu.vad_fit).
+    diastolic vacuum; the two pressure terms carry them; without the stops its ejection ends
+    only when the flow reverses). Its parameters E_max, E_min, V0, P_act, P_pas are fitted
+    to method 2 (hemofmu.vad_fit).
 Cannula + tilting-disc valve (inertia element instead of an ideal diode):
     open:   L dQ/dt = dP - R Q - B Q|Q|
     closed: dQ/dt = -Q / TAU_CLOSE (the residual flow of the closing disc dies out)
-The valve closes when Q turns negative and opens when dP turns positive (hysteresis). With a
-stop, it also closes when the chamber reaches the end stop on its side (full fill for the
-inflow valve, full empty for the outflow valve) and stays closed until there is room again:
-the blood column stops with the membrane instead of hammering the stop.
+The valve closes when Q turns negative and opens when dP turns positive (hysteresis). It
+also closes when the chamber reaches the end stop on its side (full fill for the inflow
+valve, full empty for the outflow valve) and stays closed until there is room again: the
+blood column stops with the membrane instead of hammering the stop.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from typing import ClassVar
 
 import casadi as ca
 
-from hemofmu.components.base import Component, OnePort, ParameterSpec, Port, Scope
+from hemofmu.components.base import Component, OnePort, ParameterSpec, Scope
 
 P_ATM = 760.0  # mmHg, absolute pressure of the atmosphere
 TAU_CLOSE = 1e-3  # s, decay of the residual flow through a closed valve
@@ -110,6 +113,26 @@ def blood_chamber(c: Scope, start: float) -> tuple[ca.SX, ca.SX]:
     return port.p, volume
 
 
+MEMBRANE_PARAMETERS = (
+    ParameterSpec("V_max", "ml", "full-fill blood volume"),
+    ParameterSpec("V_min", "ml", "full-empty blood volume", positive=False),
+    ParameterSpec("k_m", "mmHg", "membrane stop stiffness"),
+    ParameterSpec("dV", "ml", "membrane stop width"),
+)
+
+
+def membrane_stops(c: Scope, p: dict[str, ca.SX], volume: ca.SX) -> ca.SX:
+    """The membrane's end-stop pressure (mmHg) at blood volume `volume` (ml); the rooms to
+    the stops as signals `fill_room`, `empty_room` (ml) and the fill outputs."""
+    c.signal_out("fill_room", p["V_max"] - volume)
+    c.signal_out("empty_room", volume - p["V_min"])
+    c.output("fill_fraction", (volume - p["V_min"]) / (p["V_max"] - p["V_min"]), "1")
+    c.output("full_fill", ca.if_else(volume >= p["V_max"] - FULL_MARGIN, 1.0, 0.0), "1")
+    c.output("full_empty", ca.if_else(volume <= p["V_min"] + FULL_MARGIN, 1.0, 0.0), "1")
+    return p["k_m"] * (ca.exp((volume - p["V_max"]) / p["dV"])
+                       - ca.exp((p["V_min"] - volume) / p["dV"]))
+
+
 class PneumaticChamber(Component):
     """Method 2: air chamber, membrane with end stops and blood chamber (module docstring).
 
@@ -126,11 +149,8 @@ class PneumaticChamber(Component):
 
     parameters = (
         ParameterSpec("R_dl", "mmHg*s/ml", "driveline resistance"),
-        ParameterSpec("V_max", "ml", "full-fill blood volume"),
-        ParameterSpec("V_min", "ml", "full-empty blood volume", positive=False),
         ParameterSpec("V_dead", "ml", "air dead volume"),
-        ParameterSpec("k_m", "mmHg", "membrane stop stiffness"),
-        ParameterSpec("dV", "ml", "membrane stop width"),
+        *MEMBRANE_PARAMETERS,
     )
     options: ClassVar[dict[str, float]] = {"start_volume": 40.0}
 
@@ -141,28 +161,25 @@ class PneumaticChamber(Component):
         volume_rate = c.ports["blood"].q
         air_volume = p["V_max"] + p["V_dead"] - volume
         c.der(air, (P_ATM + air) * (air_flow + volume_rate) / air_volume)
-        stops = p["k_m"] * (ca.exp((volume - p["V_max"]) / p["dV"])
-                            - ca.exp((p["V_min"] - volume) / p["dV"]))
-        c.residual(pressure - (air + stops))
-        c.signal_out("fill_room", p["V_max"] - volume)
-        c.signal_out("empty_room", volume - p["V_min"])
-        c.output("fill_fraction", (volume - p["V_min"]) / (p["V_max"] - p["V_min"]), "1")
-        c.output("full_fill", ca.if_else(volume >= p["V_max"] - FULL_MARGIN, 1.0, 0.0), "1")
-        c.output("full_empty", ca.if_else(volume <= p["V_min"] + FULL_MARGIN, 1.0, 0.0), "1")
+        c.residual(pressure - (air + membrane_stops(c, p, volume)))
         c.output("P_b", pressure, "mmHg")
 
 
 class ElastanceChamber(Component):
-    """Method 1: the blood chamber as a time-varying elastance driven by the driver.
+    """Method 1: the blood chamber as a time-varying elastance driven by the driver, in the
+    housing of method 2 (its membrane end stops).
 
-    P_b = (E_min + (E_max - E_min) a)(V - V0) + P_act a + P_pas (1 - a), a the driver's
-    `activation` signal (its normalised pressure, 0-1).
+    P_b = (E_min + (E_max - E_min) a)(V - V0) + P_act a + P_pas (1 - a) + stops(V), a the
+    driver's `activation` signal (its normalised pressure, 0-1).
 
     | parameter | unit | meaning |
     |---|---|---|
     | E_max, E_min | mmHg/ml | elastance in pump systole / diastole |
     | V0 | ml | unstressed volume |
     | P_act, P_pas | mmHg | pressure of the active (systolic) / passive (diastolic) drive |
+    | V_max, V_min, k_m, dV | ml, ml, mmHg, ml | membrane end stops, as `PneumaticChamber` |
+
+    Signal input `activation`; signal outputs `fill_room`, `empty_room` (ml).
     """
 
     parameters = (
@@ -171,6 +188,7 @@ class ElastanceChamber(Component):
         ParameterSpec("V0", "ml", "unstressed chamber volume", positive=False),
         ParameterSpec("P_act", "mmHg", "active drive pressure", positive=False),
         ParameterSpec("P_pas", "mmHg", "passive drive pressure", positive=False),
+        *MEMBRANE_PARAMETERS,
     )
     options: ClassVar[dict[str, float]] = {"start_volume": 40.0}
 
@@ -179,35 +197,14 @@ class ElastanceChamber(Component):
         activation = c.signal_in("activation", "1")
         elastance = p["E_min"] + (p["E_max"] - p["E_min"]) * activation
         drive = p["P_act"] * activation + p["P_pas"] * (1.0 - activation)
-        c.residual(pressure - (elastance * (volume - p["V0"]) + drive))
+        c.residual(pressure - (elastance * (volume - p["V0"]) + drive
+                               + membrane_stops(c, p, volume)))
         c.output("P_b", pressure, "mmHg")
 
 
-CANNULA_PARAMETERS = (
-    ParameterSpec("R", "mmHg*s/ml", "cannula and valve resistance"),
-    ParameterSpec("L", "mmHg*s^2/ml", "cannula inertance"),
-    ParameterSpec("B", "mmHg*s^2/ml^2", "quadratic (Bernoulli) loss", positive=False),
-)
-
-
-def cannula_valve(c: Scope, p: dict[str, ca.SX], ports: tuple[Port, Port],
-                  room: ca.SX | None) -> None:
-    """Inertial cannula + disc valve equations (module docstring); `room` None: no stop."""
-    inlet, outlet = ports
-    flow = c.state("q", "ml/s", 0.0, "cannula flow")
-    is_open = c.mode("open", "1 when the valve is open")
-    drop = inlet.p - outlet.p
-    accelerate = (drop - p["R"] * flow - p["B"] * flow * ca.fabs(flow)) / p["L"]
-    c.der(flow, ca.if_else(is_open > 0.5, accelerate, -flow / TAU_CLOSE))
-    opened, closed = flow + Q_EPS, drop
-    if room is not None:
-        opened, closed = ca.fmin(opened, room), ca.fmin(closed, room)
-    c.guard(is_open, ca.if_else(is_open > 0.5, opened, closed))
-    c.residual(inlet.q - flow)
-
-
 class CannulaValve(OnePort):
-    """Cannula + tilting-disc valve as an inertia element, no end stop (method 1).
+    """Cannula + tilting-disc valve as an inertia element that also closes at the chamber's
+    end stop (module docstring). Signal input `room` (ml) from the chamber.
 
     | parameter | unit | meaning |
     |---|---|---|
@@ -216,19 +213,20 @@ class CannulaValve(OnePort):
     | B | mmHg*s^2/ml^2 | quadratic loss |
     """
 
-    parameters = CANNULA_PARAMETERS
+    parameters = (
+        ParameterSpec("R", "mmHg*s/ml", "cannula and valve resistance"),
+        ParameterSpec("L", "mmHg*s^2/ml", "cannula inertance"),
+        ParameterSpec("B", "mmHg*s^2/ml^2", "quadratic (Bernoulli) loss", positive=False),
+    )
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
-        cannula_valve(c, p, self.two_ports(c), None)
-
-
-class StoppedCannulaValve(OnePort):
-    """Cannula + disc valve that also closes at the chamber's end stop (method 2).
-
-    Same parameters as `CannulaValve`; signal input `room` (ml) from the chamber.
-    """
-
-    parameters = CANNULA_PARAMETERS
-
-    def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
-        cannula_valve(c, p, self.two_ports(c), c.signal_in("room", "ml"))
+        inlet, outlet = self.two_ports(c)
+        room = c.signal_in("room", "ml")
+        flow = c.state("q", "ml/s", 0.0, "cannula flow")
+        is_open = c.mode("open", "1 when the valve is open")
+        drop = inlet.p - outlet.p
+        accelerate = (drop - p["R"] * flow - p["B"] * flow * ca.fabs(flow)) / p["L"]
+        c.der(flow, ca.if_else(is_open > 0.5, accelerate, -flow / TAU_CLOSE))
+        c.guard(is_open, ca.if_else(is_open > 0.5, ca.fmin(flow + Q_EPS, room),
+                                    ca.fmin(drop, room)))
+        c.residual(inlet.q - flow)
