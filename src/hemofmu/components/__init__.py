@@ -9,7 +9,6 @@ from hemofmu.components.vad import (
     ElastanceChamber,
     PneumaticChamber,
     PneumaticDriver,
-    StoppedCannulaValve,
     SynchronizedDriver,
 )
 from hemofmu.components.valves import Valve
@@ -27,5 +26,5 @@ REGISTRY: dict[str, type[Component]] = {
     for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
                 PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver,
                 SynchronizedDriver, PneumaticChamber, ElastanceChamber, CannulaValve,
-                StoppedCannulaValve, PumpBeatMonitor)
+                PumpBeatMonitor)
 }
