@@ -24,7 +24,7 @@ from hemofmu.scenarios import UNITS, models_root
 from hemofmu.simulate import Experiment, simulate
 
 MONITOR = "VAD.monitor"
-RUN = Experiment(duration=6.0, until_periodic=False)
+RUN = Experiment(duration=6.3, until_periodic=False)  # not on an onset (every 6/7 s)
 
 
 @pytest.fixture(scope="module")

@@ -189,7 +189,8 @@ def test_pump_unit_fmu_and_coupling(tmp_path: Path) -> None:
     monolithic = build_fmu(scenario_spec(lvad), tmp_path / "lvad.fmu")
     for path in (pump, circulation, monolithic):
         assert validate_fmu(str(path)) == []
-    report = compare(Fmus(circulation, pump, monolithic), 24.0, (2e-3,),
+    report = compare(Fmus(circulation, pump, monolithic), 24.0, (1e-3,),
                      common_period_beats(lvad.dae, lvad.parameters))
-    assert report["coupled_2ms"]["max_relative_index_difference"] < 0.01
+    # 1 ms: with full fill and full empty the zero-order hold at 2 ms is 1.27 % off
+    assert report["coupled_1ms"]["max_relative_index_difference"] < 0.01
     assert report["monolithic"]["vad_flow_l_min"] > 2.0
