@@ -130,10 +130,13 @@ def test_rvad_against_rhf(assisted: dict[str, Run], rhf_run: Run) -> None:
     assert rvad["cardiac_output_l_min"] > rhf["cardiac_output_l_min"]
 
 
-def test_counter_pulsation_raises_coronary_flow_and_lowers_lv_peak(
+def test_counter_pulsation_lowers_lv_peak_and_keeps_coronary_flow(
         assisted: dict[str, Run]) -> None:
+    """With full fill and full empty the pump takes the whole output and the aortic valve stays
+    closed in both, so the timing moves coronary flow by less than 0.1 % (it was +4.9 % when
+    the pump did not fill); counter-pulsation still lowers the LV peak pressure."""
     co, counter = assisted["lvad_co"].summary, assisted["lvad_counter"].summary
-    assert counter["coronary_flow_ml_min"] > co["coronary_flow_ml_min"]
+    assert counter["coronary_flow_ml_min"] == pytest.approx(co["coronary_flow_ml_min"], rel=1e-3)
     assert counter["lv_peak_pressure_mmhg"] < co["lv_peak_pressure_mmhg"]
 
 
