@@ -216,9 +216,10 @@ def flatten(netlist: Netlist) -> Dae:
     latches, m_prev, d_update = _latches(scopes, ca.vertcat(*[v.symbol for v in modes]),
                                          resolve, netlist.source)
     d = ca.vertcat(*[v.symbol for v in latches])
-    dynamics = ca.vertcat(*[resolve(e) for s in scopes
-                            for e in (*s.derivatives, *s.residuals, *s.guards)])
-    if latches and ca.depends_on(dynamics, d):
+    ode = resolve(ca.vertcat(*[e for s in scopes for e in s.derivatives]))
+    alg = resolve(ca.vertcat(*torn.residuals))
+    guard = resolve(ca.vertcat(*[g for s in scopes for g in s.guards]))
+    if latches and ca.depends_on(ca.vertcat(ode, alg, guard), d):
         raise InputError(netlist.source, latches[0].name, "latches may feed outputs only, "
                          "not derivatives, residuals or guards")
     units = {v.name: v.unit for v in states + algebraics + modes + open_inputs + latches}
@@ -232,9 +233,7 @@ def flatten(netlist: Netlist) -> Dae:
         t=time, x=x, z=ca.vertcat(*[z_all[j] for j in torn.kept]),
         u=ca.vertcat(*[v.symbol for v in open_inputs]), p=p,
         m=ca.vertcat(*[v.symbol for v in modes]),
-        ode=resolve(ca.vertcat(*[d for s in scopes for d in s.derivatives])),
-        alg=resolve(ca.vertcat(*torn.residuals)),
-        guard=resolve(ca.vertcat(*[g for s in scopes for g in s.guards])),
+        ode=ode, alg=alg, guard=guard,
         y=resolve(ca.vertcat(*y_exprs)),
         x0=(_start_state(scopes, x, blood_volume) if blood_volume is not None
             else ca.vertcat(*[v.start for v in states])),

@@ -18,6 +18,7 @@ import numpy as np
 
 from hemofmu.fmu.pump_controller import BeatReading, DriverSetting, PumpController
 from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.indices import ML_S_TO_L_MIN
 
 RECORD_INTERVAL = 0.01  # s
 PAST_ONSET = 1e-3  # s: the step ends this far past the predicted onset, so the onset is in it
@@ -25,7 +26,6 @@ SETTING_NAMES = ("BPM", "SYS", "P_min")
 BEAT_OUTPUTS = ("full_fill_beat_vad", "full_empty_beat_vad", "eject_time_beat_vad",
                 "fill_time_beat_vad", "stroke_volume_beat_vad")
 RECORDED = ("Q_out", "Q_in", "V_vad", "P_as", "P_la", "SAC.arterial_line.q")
-ML_S_TO_L_MIN = 0.06
 
 
 @dataclass(frozen=True)
