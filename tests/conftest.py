@@ -39,34 +39,27 @@ def edit() -> Callable[[Path, str, str], None]:
     return replace_once
 
 
-@pytest.fixture(scope="session")
-def normal_run() -> Run:
-    """The healthy scenario simulated to periodic steady state."""
-    return run_scenario("normal", show_progress=False)
+def scenario_fixture(name: str, solver: str) -> Callable[[], Run]:
+    """A session fixture: scenario `name` run to periodic steady state with `solver`."""
+    def run() -> Run:
+        return run_scenario(name, show_progress=False, solver=solver)
+    run.__doc__ = f"{name} to periodic steady state ({solver})"
+    return pytest.fixture(scope="session")(run)
 
 
-@pytest.fixture(scope="session")
-def lhf_run() -> Run:
-    """Left heart failure simulated to periodic steady state."""
-    return run_scenario("lhf", show_progress=False)
-
-
-@pytest.fixture(scope="session")
-def rhf_run() -> Run:
-    """Right heart failure simulated to periodic steady state."""
-    return run_scenario("rhf", show_progress=False)
-
-
-@pytest.fixture(scope="session")
-def cso_run() -> Run:
-    """Coronary sinus occlusion simulated to periodic steady state."""
-    return run_scenario("cso", show_progress=False)
-
-
+# the fast tier runs the compiled kernel; `*_reference` (IDAS) serve the slow tier
+normal_run = scenario_fixture("normal", "kernel")
+lhf_run = scenario_fixture("lhf", "kernel")
+rhf_run = scenario_fixture("rhf", "kernel")
+cso_run = scenario_fixture("cso", "kernel")
+normal_reference = scenario_fixture("normal", "reference")
+lhf_reference = scenario_fixture("lhf", "reference")
+rhf_reference = scenario_fixture("rhf", "reference")
+cso_reference = scenario_fixture("cso", "reference")
 ASSISTED = ("lvad", "lvad_start", "rvad", "lvad_co", "lvad_counter", "lvad_apex", "bivad")
 
 
 @pytest.fixture(scope="session")
 def assisted() -> dict[str, Run]:
-    """The pump scenarios through their compiled FMUs, to periodic steady state."""
-    return {name: run_scenario(name, show_progress=False, solver="fmu") for name in ASSISTED}
+    """The pump scenarios through their compiled kernels, to periodic steady state."""
+    return {name: run_scenario(name, show_progress=False) for name in ASSISTED}

@@ -16,12 +16,12 @@ from hemofmu.output.locked import (
     mismatches,
     readme_table,
 )
-from hemofmu.runner import Run
+from hemofmu.runner import Run, run_scenario
 from hemofmu.scenarios import scenario_names
 
 ROOT = Path(__file__).parents[1]
 LOCKED = load_locked(ROOT / "tests" / "reference")
-REFERENCE_RUNS = ("normal", "lhf", "rhf", "cso")  # the others run through their kernels
+CLOSED_LOOP = ("normal", "lhf", "rhf", "cso")  # session fixtures; the others are `assisted`
 
 
 def test_every_scenario_is_locked() -> None:
@@ -29,9 +29,18 @@ def test_every_scenario_is_locked() -> None:
 
 
 @pytest.mark.parametrize("name", sorted(LOCKED))
-def test_scenario_reproduces_its_locked_summary(name: str, request: pytest.FixtureRequest,
-                                                assisted: dict[str, Run]) -> None:
-    run = request.getfixturevalue(f"{name}_run") if name in REFERENCE_RUNS else assisted[name]
+def test_kernel_reproduces_the_locked_summary(name: str, request: pytest.FixtureRequest,
+                                              assisted: dict[str, Run]) -> None:
+    run = request.getfixturevalue(f"{name}_run") if name in CLOSED_LOOP else assisted[name]
+    assert mismatches(run.summary, LOCKED[name]) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(LOCKED))
+def test_reference_solver_reproduces_the_locked_summary(name: str,
+                                                        request: pytest.FixtureRequest) -> None:
+    run = (request.getfixturevalue(f"{name}_reference") if name in CLOSED_LOOP
+           else run_scenario(name, show_progress=False, solver="reference"))
     assert mismatches(run.summary, LOCKED[name]) == []
 
 

@@ -20,7 +20,14 @@ VALVES = {"Q_mi": "LH.mitral_valve.open", "Q_ao": "LH.aortic_valve.open",
 
 @pytest.fixture(params=SCENARIOS)
 def run(request: pytest.FixtureRequest) -> Run:
+    """Each scenario through the compiled kernel (fast tier)."""
     return request.getfixturevalue(f"{request.param}_run")
+
+
+@pytest.fixture(params=SCENARIOS)
+def reference(request: pytest.FixtureRequest) -> Run:
+    """Each scenario through the reference solver: its algebraics and modes are recorded."""
+    return request.getfixturevalue(f"{request.param}_reference")
 
 
 def recorded_columns(run: Run) -> list[np.ndarray]:
@@ -99,7 +106,8 @@ def test_blood_volume_conserved(run: Run) -> None:
     assert np.max(np.abs(run.result["V_total"] - volume)) < 1e-6 * volume
 
 
-def test_ventricle_equation_holds_along_the_solution(run: Run) -> None:
+@pytest.mark.slow
+def test_ventricle_equation_holds_along_the_solution(reference: Run) -> None:
     """Eq. 1 (the algebraic residual) holds at every recorded point.
 
     The residual itself is amplified by dalg/dP_v (about 1 + kR (V - V0) Emax e / R_open, up
@@ -109,10 +117,10 @@ def test_ventricle_equation_holds_along_the_solution(run: Run) -> None:
     ventricle rows are picked by name, as the residuals that depend on that ventricle's
     pressure but not on P_lca (the P_lca row sees P_lv through the squeeze).
     """
-    dae = run.model.dae
+    dae = reference.model.dae
     assert set(dae.z_names) == {"LH.ventricle.P_v", "RH.ventricle.P_v", "CC.P_lca"}
     nz = dae.z.numel()
-    columns = recorded_columns(run)
+    columns = recorded_columns(reference)
     n = columns[0].shape[1]
     alg = np.asarray(dae.f_dae.map(n)(*columns)[1])
     jacobian = ca.jacobian(dae.alg, dae.z)
@@ -131,49 +139,54 @@ def test_ventricle_equation_holds_along_the_solution(run: Run) -> None:
     assert np.max(np.abs(correction[:, lca])) < 1e-6
 
 
-def test_modes_consistent_with_guards_everywhere(run: Run) -> None:
-    dae = run.model.dae
-    columns = recorded_columns(run)
+@pytest.mark.slow
+def test_modes_consistent_with_guards_everywhere(reference: Run) -> None:
+    dae = reference.model.dae
+    columns = recorded_columns(reference)
     n = columns[0].shape[1]
     guards = np.asarray(dae.f_guard.map(n)(*columns))
     signed = (2.0 * columns[5] - 1.0) * guards
     assert np.min(signed) > -1e-8
 
 
-def test_valve_events(run: Run) -> None:
-    result = run.result
+@pytest.mark.slow
+def test_valve_events(reference: Run) -> None:
+    result = reference.result
     assert result.events_located > 0
-    assert run.summary["mode_events_located"] == result.events_located
+    assert reference.summary["mode_events_located"] == result.events_located
     for flow, mode in VALVES.items():
         closed = result[mode] < 0.5
         assert closed.any() and (~closed).any(), mode
-        r_closed = run.model.value(mode.replace(".open", ".R_closed"))
+        r_closed = reference.model.value(mode.replace(".open", ".R_closed"))
         assert np.min(result[flow][closed]) >= -250.0 / r_closed, flow
         assert np.max(result[flow][closed]) <= 1e-9, flow
         assert np.min(result[flow][~closed]) >= -1e-6, flow
 
 
-def test_each_valve_opens_and_closes_once_per_beat(run: Run) -> None:
+@pytest.mark.slow
+def test_each_valve_opens_and_closes_once_per_beat(reference: Run) -> None:
     """No chattering: over the last five beats every valve switches exactly ten times."""
-    result = run.result
+    result = reference.result
     mask = result.window(*result.last_beats(5))
     for mode in VALVES.values():
         switches = np.count_nonzero(np.diff(result[mode][mask]))
         assert switches == 10, mode
 
 
-def test_events_located_cover_every_switch(run: Run) -> None:
+@pytest.mark.slow
+def test_events_located_cover_every_switch(reference: Run) -> None:
     """Every located event is a real switch, over all modes (valves and coronary directions).
 
     An event is one instant: the lcx and lad beds have the same parameters, so their
     direction modes toggle together, and such an instant is one event with two switches.
     """
-    modes = run.model.dae.m_names
+    modes = reference.model.dae.m_names
     assert set(VALVES.values()) < set(modes)
     coronary = [mode for mode in modes if mode.startswith("CC.")]
     assert len(coronary) == 5
-    toggled = np.diff(np.array([run.result[mode] for mode in modes]), axis=1) != 0
-    assert run.result.events_located == np.count_nonzero(toggled.any(axis=0))
+    toggled = np.diff(np.array([reference.result[mode] for mode in modes]), axis=1) != 0
+    assert reference.result.events_located == np.count_nonzero(toggled.any(axis=0))
     switches = np.count_nonzero(toggled)
-    valve_switches = sum(np.count_nonzero(np.diff(run.result[mode])) for mode in VALVES.values())
-    assert valve_switches < run.result.events_located <= switches
+    valve_switches = sum(np.count_nonzero(np.diff(reference.result[mode]))
+                         for mode in VALVES.values())
+    assert valve_switches < reference.result.events_located <= switches

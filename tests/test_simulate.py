@@ -49,9 +49,10 @@ def test_result_does_not_depend_on_a_coarse_output_grid(normal: Model) -> None:
     assert coarse == pytest.approx(fine, rel=1e-6, abs=1e-5)
 
 
-def test_located_switches_sit_on_the_guard_zero(normal_run: Run) -> None:
-    dae, result = normal_run.model.dae, normal_run.result
-    p = normal_run.model.parameters
+@pytest.mark.slow
+def test_located_switches_sit_on_the_guard_zero(normal_reference: Run) -> None:
+    dae, result = normal_reference.model.dae, normal_reference.result
+    p = normal_reference.model.parameters
     checked = 0
     for k, mode in enumerate(dae.m_names):
         for i in np.nonzero(np.diff(result[mode]))[0][:20]:

@@ -50,7 +50,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Simulate one scenario and write its outputs."""
     from hemofmu.runner import run_scenario, write_run
 
-    run = run_scenario(args.scenario, args.duration, solver=args.solver)
+    run = run_scenario(args.scenario, args.duration, solver=args.solver,
+                       settings=tuple(args.set))
     out = Path(args.out) if args.out else Path("out") / args.scenario
     write_run(out, run)
     print(format_table(run.summary))
@@ -97,6 +98,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_cache(args: argparse.Namespace) -> int:
+    """Show the kernel cache (folder, kernels, size), or empty it with --clear."""
+    from hemofmu.codegen.cache import cache_folder, cached_kernels, clear_cache
+
+    if args.clear:
+        print(f"removed {clear_cache()} kernels from {cache_folder()}")
+        return 0
+    kernels = cached_kernels()
+    size = sum(path.stat().st_size for path in kernels)
+    print(f"{cache_folder()}: {len(kernels)} kernels, {size / 1e6:.1f} MB")
+    for path in kernels:
+        print(f"  {path.name}")
+    return 0
+
+
 def cmd_lock_references(args: argparse.Namespace) -> int:
     """Re-run scenarios with the reference solver; store their summaries and the README table."""
     from hemofmu.output.locked import (
@@ -114,7 +130,7 @@ def cmd_lock_references(args: argparse.Namespace) -> int:
         raise InputError("lock-references", unknown[0], "unknown scenario")
     folder = models_root().parent / "tests" / "reference"
     for name in names:
-        path = write_locked(folder, name, run_scenario(name).summary,
+        path = write_locked(folder, name, run_scenario(name, solver="reference").summary,
                             "reference (CasADi IDAS, rtol 1e-9, events located)")
         print(f"wrote {path}")
     readme = models_root().parent / "README.md"
@@ -134,8 +150,12 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, help="simulate exactly S seconds (default: "
                      "until periodic steady state, at most the scenario's duration)")
     sim.add_argument("--out", help="output folder (default out/SCENARIO)")
-    sim.add_argument("--solver", default="reference", choices=("reference", "fmu"),
-                     help="reference: CasADi IDAS; fmu: the compiled FMU through fmpy")
+    sim.add_argument("--solver", default="kernel", choices=("kernel", "reference"),
+                     help="kernel: the compiled FMU of the netlist (cached); reference: "
+                     "CasADi IDAS with every event located")
+    sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE[UNIT]",
+                     help="change a parameter (path, short name or unique suffix) or a "
+                     "kernel solver setting; repeatable")
     sim.set_defaults(func=cmd_simulate)
     fmu = sub.add_parser("build-fmu", help="build the FMI 2.0 FMU of a scenario")
     fmu.add_argument("scenario", help="a scenario, or a unit of models/units/")
@@ -147,6 +167,9 @@ def parser() -> argparse.ArgumentParser:
     fitting.add_argument("--write", action="store_true",
                          help="store the fitted values in models/parameters/")
     fitting.set_defaults(func=cmd_fit_vad)
+    cache = sub.add_parser("cache", help="show the compiled-kernel cache; --clear empties it")
+    cache.add_argument("--clear", action="store_true")
+    cache.set_defaults(func=cmd_cache)
     lock = sub.add_parser("lock-references", help="store the reference solver's summaries in "
                           "tests/reference/ and the README's table of indices")
     lock.add_argument("scenarios", nargs="*", help="default: every scenario")

@@ -98,12 +98,21 @@ class FmuStepper:
         self.runner.set(fmi_name(self.dae, name), value)
 
 
+def parameter_values(model: Model) -> dict[str, float]:
+    """Every parameter of a model by its FMI name: what a shared kernel is given at start."""
+    return {fmi_name(model.dae, name): float(value)
+            for name, value in zip(model.dae.p_names, model.parameters, strict=True)}
+
+
 def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
                  progress: Callable[[float], None] | None = None,
                  start_values: dict[str, float] | None = None) -> Result:
-    """Simulate a scenario through its FMU; same Result layout as the reference solver."""
+    """Simulate a scenario through its FMU; same Result layout as the reference solver.
+
+    Every parameter is set from `model` before initialization (then `start_values`), so one
+    FMU serves every scenario of its netlist."""
     dae = model.dae
-    runner = FmuRunner(fmu, start_values=start_values)
+    runner = FmuRunner(fmu, start_values={**parameter_values(model), **(start_values or {})})
     try:
         stepper = FmuStepper(runner, dae, experiment.output_interval)
         outcome = run_loop(dae, model.parameters, stepper, experiment.duration,

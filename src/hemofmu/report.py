@@ -63,9 +63,11 @@ def build_report(out: Path) -> Path:
     control = pump_control_study()
     text = "\n".join([
         "# hemofmu demo report", "",
-        "Every scenario simulated with the reference solver (CasADi IDAS, valve switches "
-        "located as events) to periodic steady state; indices averaged over the last 5 beats, "
-        "or over one common period of heart and pump when an asynchronous pump runs.",
+        "Every scenario simulated with the compiled kernel of its netlist (the FMU's Radau "
+        "IIA solver, valve switches located as events) to periodic steady state; indices "
+        "averaged over the last 5 beats, or over whole common periods of heart and pump when "
+        "an asynchronous pump runs. The reference solver's values are locked in "
+        "tests/reference/ (the README's table); the kernel reproduces them within 0.5 %.",
         "", index_table(runs), "",
         "![Fig. 2: P_la and P_as](fig2_pressures.png)", "",
         "## Coronary circulation (paper Fig. 5)", "",

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
 from hemofmu.errors import InputError
+from hemofmu.fmu.kernel import kernel_of
+from hemofmu.fmu.settings import parse_settings
 from hemofmu.fmu_simulate import simulate_fmu
 from hemofmu.indices import summarize
 from hemofmu.model import Model, load_model
@@ -28,19 +28,26 @@ class Run:
     summary: dict
 
 
-SOLVERS = ("reference", "fmu")
+SOLVERS = ("kernel", "reference")
 
 
 def run_scenario(name: str, duration: float | None = None, show_progress: bool = True,
-                 root: Path | None = None, solver: str = "reference") -> Run:
+                 root: Path | None = None, solver: str = "kernel",
+                 settings: tuple[str, ...] = ()) -> Run:
     """Simulate scenario `name` to periodic steady state (or `duration` s, if given).
 
-    `solver` is "reference" (CasADi IDAS) or "fmu" (the scenario's FMU built now and run
-    in co-simulation through fmpy).
+    `solver` is "kernel" (the compiled FMU of the scenario's netlist, from the kernel cache,
+    in co-simulation through fmpy) or "reference" (CasADi IDAS, every event located);
+    `settings` are `--set NAME=VALUE[UNIT]` items (hemofmu.fmu.settings).
     """
     if solver not in SOLVERS:
         raise InputError("--solver", solver, f"unknown solver; choose {', '.join(SOLVERS)}")
     model = load_model(name, root)
+    changes, solver_settings = parse_settings(list(settings), model.dae)
+    if solver_settings and solver != "kernel":
+        raise InputError("--set", next(iter(solver_settings)), "solver settings are the "
+                         "kernel's; the reference solver has none")
+    model = model.with_values(changes)
     total = duration if duration is not None else model.scenario.duration
     experiment = Experiment(duration=total, until_periodic=duration is None)
     with tqdm(total=round(total, 1), unit="s", desc=name, leave=False,
@@ -48,10 +55,9 @@ def run_scenario(name: str, duration: float | None = None, show_progress: bool =
         def progress(t: float) -> None:
             bar.update(round(t, 1) - bar.n)
 
-        if solver == "fmu":
-            with tempfile.TemporaryDirectory(prefix="hemofmu-") as scratch:
-                fmu = build_fmu(scenario_spec(model), Path(scratch) / f"{name}.fmu")
-                result = simulate_fmu(model, fmu, experiment, progress)
+        if solver == "kernel":
+            result = simulate_fmu(model, kernel_of(model), experiment, progress,
+                                  solver_settings)
         else:
             result = simulate(model, experiment, progress)
     return Run(model, result, summarize(result))

@@ -9,14 +9,13 @@ controller switched on, an exercise step; judged against the best fixed setting 
 
 from __future__ import annotations
 
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.fmu.kernel import kernel_of
 from hemofmu.fmu.pump_control_loop import (
     ControlRun,
     FixedSettingTrials,
@@ -25,6 +24,7 @@ from hemofmu.fmu.pump_control_loop import (
     run_pump_control,
 )
 from hemofmu.fmu.pump_controller import ControllerSettings, DriverSetting, PumpController
+from hemofmu.fmu_simulate import parameter_values
 from hemofmu.model import load_model
 from hemofmu.plots import finish
 
@@ -67,10 +67,11 @@ def highest_full_rate(trials: FixedSettingTrials, sys: float) -> SweepPoint:
     return best
 
 
-def best_fixed(fmu: Path, steps: tuple[ParameterStep, ...]) -> SweepPoint:
+def best_fixed(fmu: Path, values: dict[str, float],
+               steps: tuple[ParameterStep, ...]) -> SweepPoint:
     """The sweep's best setting that fills and empties fully: the highest pump output over
     the systole fractions of SWEEP_SYS, each at its highest full rate."""
-    trials = FixedSettingTrials(fmu, SWEEP_WARMUP, steps)
+    trials = FixedSettingTrials(fmu, SWEEP_WARMUP, steps, values)
     try:
         points = [highest_full_rate(trials, sys) for sys in SWEEP_SYS]
     finally:
@@ -94,16 +95,15 @@ def mean_output_before(run: ControlRun, end: float) -> float:
     return float(np.mean([b.pump_output for b in beats]))
 
 
-def pump_control_study(fmu: Path | None = None) -> PumpControlStudy:
-    """Build the lvad FMU (unless given), run the controlled experiment and the sweeps."""
-    with tempfile.TemporaryDirectory(prefix="hemofmu-control-") as scratch:
-        if fmu is None:
-            fmu = build_fmu(scenario_spec(load_model(SCENARIO), "cs"), Path(scratch) / "lvad.fmu")
-        run = run_pump_control(fmu, FAILING, PumpController(ControllerSettings()), DURATION,
-                               CONTROL_FROM, (EXERCISE,))
-        best_rest = best_fixed(fmu, ())
-        best_exercise = best_fixed(fmu, (ParameterStep(0.0, EXERCISE.factors,
-                                                       EXERCISE.values),))
+def pump_control_study() -> PumpControlStudy:
+    """Run the controlled experiment and the sweeps on the lvad scenario's kernel."""
+    model = load_model(SCENARIO)
+    fmu, values = kernel_of(model), parameter_values(model)
+    run = run_pump_control(fmu, FAILING, PumpController(ControllerSettings()), DURATION,
+                           CONTROL_FROM, (EXERCISE,), values)
+    best_rest = best_fixed(fmu, values, ())
+    best_exercise = best_fixed(fmu, values, (ParameterStep(0.0, EXERCISE.factors,
+                                                           EXERCISE.values),))
     failing = [b for b in run.beats if b.time <= CONTROL_FROM][-JUDGED_BEATS:]
     rest, exercise = (mean_output_before(run, EXERCISE.time), mean_output_before(run, DURATION))
     last_rest = [b for b in run.beats if b.time <= EXERCISE.time][-1].setting

@@ -129,10 +129,12 @@ def apply_step(runner: FmuRunner, step: ParameterStep) -> None:
 
 def run_pump_control(fmu: Path, start: DriverSetting, controller: PumpController | None,
                      duration: float, control_from: float = 0.0,
-                     steps: tuple[ParameterStep, ...] = ()) -> ControlRun:
-    """Run the LVAD FMU from `start` for `duration` s, controlled from `control_from` s on
-    (never with controller None), with the timed parameter steps."""
-    runner = FmuRunner(fmu)
+                     steps: tuple[ParameterStep, ...] = (),
+                     start_values: dict[str, float] | None = None) -> ControlRun:
+    """Run the LVAD FMU (parameters `start_values` set first) from `start` for `duration` s,
+    controlled from `control_from` s on (never with controller None), with the timed
+    parameter steps."""
+    runner = FmuRunner(fmu, start_values=start_values)
     try:
         send(runner, start)
         if controller is not None:
@@ -181,13 +183,15 @@ def beats_until(runner: FmuRunner, t_end: float) -> list[BeatRecord]:
 
 
 class FixedSettingTrials:
-    """Fixed settings tried one after another from one warm state of an FMU: the FMU run for
-    `warm_time` s at `warmup` (the parameter steps applied at its start), saved, restored for
+    """Fixed settings tried one after another from one warm state of an FMU: the FMU (with
+    `start_values` set) run for `warm_time` s at `warmup` (the parameter steps applied at its
+    start), saved, restored for
     every trial; a trial runs `settle` s and is judged on its last `judged` pump beats."""
 
     def __init__(self, fmu: Path, warmup: DriverSetting, steps: tuple[ParameterStep, ...] = (),
-                 warm_time: float = 40.0, settle: float = 25.0, judged: int = 10) -> None:
-        self.runner = FmuRunner(fmu)
+                 start_values: dict[str, float] | None = None, warm_time: float = 40.0,
+                 settle: float = 25.0, judged: int = 10) -> None:
+        self.runner = FmuRunner(fmu, start_values=start_values)
         for step in steps:
             apply_step(self.runner, step)
         send(self.runner, warmup)

@@ -1,0 +1,71 @@
+"""`--set NAME=VALUE[UNIT]`: parameter changes and kernel solver settings from the command line.
+
+NAME is a parameter's dotted path, its short alias (HR, Emax_lv, BPM ...), a unique dotted
+suffix of a path (`mitral_valve.R`), or a kernel solver setting (`solver.step_min`). VALUE
+is a number; UNIT, if given, must be the parameter's unit (`HR=90 1/min`, `HR=90[1/min]`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from hemofmu.codegen.variables import SOLVER_SETTINGS
+from hemofmu.dae import Dae
+from hemofmu.errors import InputError
+from hemofmu.parameters import normalise_unit
+
+ORIGIN = "--set"
+ASSIGNMENT = re.compile(r"^\s*([^=\s]+)\s*=\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
+                        r"\s*\[?([^\]]*)\]?\s*$")
+SOLVER_UNITS = {name: unit for name, unit, _, _ in SOLVER_SETTINGS}
+STEP_BOUNDS = ("solver.step_min", "solver.step_max")
+
+
+def resolve_parameter(dae: Dae, name: str) -> str:
+    """The full name of a parameter given by path, alias or unique dotted suffix."""
+    if name in dae.aliases:
+        return dae.aliases[name]
+    if name in dae.parameter_specs:
+        return name
+    matches = [p for p in dae.p_names if p.endswith("." + name)]
+    if len(matches) == 1:
+        return matches[0]
+    if matches:
+        raise InputError(ORIGIN, name, f"ambiguous: {', '.join(matches)}")
+    raise InputError(ORIGIN, name, "unknown parameter or solver setting")
+
+
+def parse_settings(items: list[str], dae: Dae) -> tuple[dict[str, float], dict[str, float]]:
+    """(parameter changes by full name, solver settings by FMI name) from --set items."""
+    changes: dict[str, float] = {}
+    solver: dict[str, float] = {}
+    for item in items:
+        match = ASSIGNMENT.match(item)
+        if not match:
+            name = item.split("=", 1)[0].strip() or item
+            raise InputError(ORIGIN, name, f"expected NAME=VALUE[UNIT] with a number, got "
+                             f"{item!r}")
+        name, value, unit = match.group(1), float(match.group(2)), match.group(3).strip()
+        if not math.isfinite(value):
+            raise InputError(ORIGIN, name, f"value must be finite, got {value}")
+        if name in SOLVER_UNITS:
+            expected, target = SOLVER_UNITS[name], solver
+        else:
+            name = resolve_parameter(dae, name)
+            expected, target = dae.parameter_specs[name].unit, changes
+        if unit and normalise_unit(unit) != normalise_unit(expected):
+            raise InputError(ORIGIN, name, f"unit {unit!r}, expected {expected!r}")
+        target[name] = value
+    check_step_bounds(solver)
+    return changes, solver
+
+
+def check_step_bounds(solver: dict[str, float]) -> None:
+    """solver.step_min must not exceed solver.step_max (defaults filled in)."""
+    if not all(name in SOLVER_UNITS for name in STEP_BOUNDS):
+        return
+    defaults = {name: start for name, _, start, _ in SOLVER_SETTINGS}
+    low, high = (solver.get(name, defaults[name]) for name in STEP_BOUNDS)
+    if low > high:
+        raise InputError(ORIGIN, STEP_BOUNDS[0], f"{low} s is above solver.step_max {high} s")

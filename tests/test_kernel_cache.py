@@ -1,0 +1,77 @@
+"""The kernel cache and `--set`: one kernel per netlist, reused until the equations change,
+parameters set at run time, and `--set NAME=VALUE[UNIT]` checked before anything runs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from hemofmu.cli import main
+from hemofmu.codegen.cache import cache_folder, cached_kernels, clear_cache, model_key
+from hemofmu.fmu.kernel import kernel_of
+from hemofmu.fmu.settings import parse_settings
+from hemofmu.model import load_model
+from hemofmu.scenarios import UNITS
+
+
+@pytest.fixture
+def private_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("HEMOFMU_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def test_the_key_follows_the_equations_not_the_values() -> None:
+    lvad, start, normal = (load_model(n) for n in ("lvad", "lvad_start", "normal"))
+    assert not (lvad.parameters == start.parameters).all()
+    assert model_key(lvad.dae, "k", ("cs",)) == model_key(start.dae, "k", ("cs",))
+    assert model_key(lvad.dae, "k", ("cs",)) != model_key(normal.dae, "k", ("cs",))
+
+
+def test_a_kernel_is_built_once_and_cleared(private_cache: Path) -> None:
+    unit = load_model("coronary", folder=UNITS)
+    first = kernel_of(unit)
+    assert first.parent == cache_folder() == private_cache
+    built = first.stat().st_mtime_ns
+    assert kernel_of(unit.with_values({"R_ven": 5.0})) == first
+    assert first.stat().st_mtime_ns == built
+    assert cached_kernels() == [first]
+    assert clear_cache() == 1 and not first.exists()
+
+
+def test_settings_resolve_names_units_and_solver_settings() -> None:
+    dae = load_model("normal").dae
+    changes, solver = parse_settings(["HR=90", "mitral_valve.R_open=0.003 mmHg*s/ml",
+                                      "LH.ventricle.Emax=2[mmHg/ml]", "solver.tolerance=1e-7"],
+                                     dae)
+    assert changes == {"pacemaker.HR": 90.0, "LH.mitral_valve.R_open": 0.003,
+                       "LH.ventricle.Emax": 2.0}
+    assert solver == {"solver.tolerance": 1e-7}
+
+
+@pytest.mark.parametrize(("item", "named", "word"), [
+    ("nonsense=1", "nonsense", "unknown"),
+    ("ventricle.Emax=2", "ventricle.Emax", "ambiguous"),
+    ("HR=fast", "HR", "NAME=VALUE"),
+    ("HR=90 mmHg", "pacemaker.HR", "unit"),
+    ("solver.tolerance=1e-6", "solver.tolerance", "reference solver"),
+])
+def test_bad_settings_are_one_message_naming_them(item: str, named: str, word: str,
+                                                  capsys: pytest.CaptureFixture[str],
+                                                  tmp_path: Path) -> None:
+    extra = ["--solver", "reference"] if word == "reference solver" else []
+    out = tmp_path / "out"
+    assert main(["simulate", "normal", "--duration", "1", "--set", item, *extra,
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and named in err[0] and word in err[0], err
+    assert not out.exists()
+
+
+def test_set_changes_the_run(tmp_path: Path) -> None:
+    out = tmp_path / "fast"
+    assert main(["simulate", "normal", "--duration", "2.4", "--set", "HR=100",
+                 "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["heart_rate_bpm"] == \
+        pytest.approx(100.0)
