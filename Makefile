@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all lint bench clean
+.PHONY: demo test test-all lint bench bench-ci clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,9 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_speed.py --out benchmarks/results
+
+bench-ci: $(STAMP)
+	$(BIN)/python benchmarks/bench_counters.py --baseline benchmarks/baseline.json --out benchmarks/results
 
 clean:
 	rm -rf $(VENV) out build

@@ -54,10 +54,10 @@ def timed(job: Job, repeats: int) -> dict[str, float]:
             "spread": (max(speeds) - min(speeds)) / median, "repeats": repeats}
 
 
-def kernel_job(fmu: Path) -> Job:
+def kernel_job(fmu: Path, start_values: dict[str, float] | None = None) -> Job:
     """One fmi2DoStep over SIMULATED seconds (the compiled kernel alone, after init)."""
     def job() -> tuple[float, float]:
-        runner = FmuRunner(fmu)
+        runner = FmuRunner(fmu, start_values=start_values)
         figures = stopwatch(lambda: runner.step_to(SIMULATED) or SIMULATED)
         runner.close()
         return figures
