@@ -237,3 +237,46 @@ def test_reset_returns_to_the_start(fmus: dict[str, Path]) -> None:
     runner.slave.exitInitializationMode()
     runner.time = 0.0
     assert np.array_equal(run_states(runner, [0.3], ["P_as"]), first)
+
+
+def test_step_min_above_step_max_is_refused(fmus: dict[str, Path]) -> None:
+    runner = FmuRunner(fmus["normal"])
+    runner.slave.reset()
+    vr = runner.vr
+    bounds = [vr["solver.step_min"], vr["solver.step_max"]]
+    with pytest.raises(FMICallException):
+        runner.slave.setReal(bounds, [0.02, 0.01])
+    with pytest.raises(FMICallException):
+        runner.slave.setReal([vr["solver.step_min"]], [0.1])
+    runner.slave.setReal(bounds, [0.005, 0.005])
+    runner.slave.setupExperiment(startTime=0.0)
+    runner.slave.enterInitializationMode()
+    runner.slave.exitInitializationMode()
+    assert runner.slave.getReal(bounds) == [0.005, 0.005]
+
+
+def test_equal_step_bounds_give_fixed_steps(fmus: dict[str, Path]) -> None:
+    """step_min = step_max: 500 steps/s of 2 ms, plus one per located event (the cut step)
+    and the odd Newton-failure halving."""
+    runner = FmuRunner(fmus["normal"], start_values={"solver.step_min": 2e-3,
+                                                     "solver.step_max": 2e-3})
+    runner.step_to(2.0)
+    steps, events, rejected = runner.get(["solver.steps", "solver.events",
+                                          "solver.rejected_steps"])
+    assert 1000 <= steps - events <= 1002
+    assert rejected == 0
+
+
+def test_error_controlled_steps_match_the_reference_at_a_beat_start(
+        fmus: dict[str, Path]) -> None:
+    """Default settings, one doStep to the 5th beat start (75 bpm): states within 1e-5."""
+    model = load_model("normal")
+    reference = simulate(model, Experiment(duration=4.0, until_periodic=False))
+    runner = FmuRunner(fmus["normal"])
+    runner.step_to(4.0)
+    states = runner.get(model.dae.x_names)
+    steps = runner.get(["solver.steps"])[0]
+    expected = np.array([reference.signals[name][-1] for name in model.dae.x_names])
+    assert reference.t[-1] == pytest.approx(4.0)
+    assert np.max(np.abs(states - expected) / (1.0 + np.abs(expected))) < 1e-5
+    assert steps < 0.75 * 4.0 * 500

@@ -46,7 +46,7 @@ def model_description(table: list[FmiVariable], identifier: str, guid: str, desc
               '    <Category name="logStatusError"/>', '    <Category name="logAll"/>',
               "  </LogCategories>",
               f'  <DefaultExperiment startTime="0" stopTime="10" '
-              f'stepSize="{SOLVER_SETTINGS[0][2]}"/>',
+              f'stepSize="{SOLVER_SETTINGS[1][2]}"/>',
               "  <ModelVariables>"]
     for var in table:
         initial = f' initial="{var.initial}"' if var.initial else ""
@@ -93,13 +93,19 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
               f"#define HM_HAS_CS {int('cs' in fmi_types)}",
               f"#define HM_HAS_ME {int('me' in fmi_types)}",
               "#define HM_RADAU_C {" + ", ".join(repr(c) for c in radau_c) + "}"]
-    lines += [f"#define HM_VR_P {first['parameter']}", f"#define HM_VR_STEP {first['solver']}",
-              f"#define HM_VR_TOL {first['solver'] + 1}", f"#define HM_VR_U {first['input']}",
+    lines += [f"#define HM_VR_P {first['parameter']}", f"#define HM_VR_SOLVER {first['solver']}",
+              f"#define HM_VR_STEP_MIN {solver['solver.step_min'].vr}",
+              f"#define HM_VR_STEP_MAX {solver['solver.step_max'].vr}",
+              f"#define HM_VR_TOL {solver['solver.tolerance'].vr}",
+              f"#define HM_VR_ERR_TOL {solver['solver.error_tolerance'].vr}",
+              f"#define HM_VR_U {first['input']}",
               f"#define HM_VR_Y {first['output']}", f"#define HM_VR_X {first['state']}",
               f"#define HM_VR_DX {first['derivative']}",
               f"#define HM_VR_STATS {first['statistic']}", f"#define HM_VR_END {first['end']}",
-              f"#define HM_STEP_START {solver['solver.step'].start!r}",
+              f"#define HM_STEP_MIN_START {solver['solver.step_min'].start!r}",
+              f"#define HM_STEP_MAX_START {solver['solver.step_max'].start!r}",
               f"#define HM_TOL_START {solver['solver.tolerance'].start!r}",
+              f"#define HM_ERR_TOL_START {solver['solver.error_tolerance'].start!r}",
               _c_array("double", "HM_P_START", [_c_double(v.start) for v in params]),
               _c_array("double", "HM_P_MAX", [_c_double(v.maximum) for v in params]),
               _c_array("double", "HM_P_MIN", [_c_double(v.minimum) for v in params]),

@@ -1,6 +1,6 @@
 """The FMI variable table: one list renders modelDescription.xml and the C header.
 
-Value references are contiguous blocks, in this order: parameters (Dae p order), the two
+Value references are contiguous blocks, in this order: parameters (Dae p order), the four
 solver settings, inputs u, outputs y, states x, state derivatives, solver statistics. The C
 runtime only knows the block offsets, so XML and C cannot drift apart.
 """
@@ -15,14 +15,20 @@ import numpy as np
 from hemofmu.dae import Dae
 
 SOLVER_SETTINGS = (
-    ("solver.step", "s", 2e-3, "internal Radau IIA step (steps end on its multiples)"),
+    ("solver.step_min", "s", 1e-5, "smallest Radau IIA step the error control takes "
+     "(= solver.step_max: fixed steps)"),
+    ("solver.step_max", "s", 1e-2, "largest Radau IIA step (steps also end on its multiples)"),
     ("solver.tolerance", "1", 1e-6, "Newton tolerance (relative and absolute)"),
+    ("solver.error_tolerance", "1", 1e-3, "local error tolerance of the step-size control "
+     "(relative and absolute)"),
 )
 SOLVER_STATISTICS = (
     ("solver.steps", "accepted Radau IIA steps since initialization"),
     ("solver.newton_iterations", "Newton iterations since initialization"),
     ("solver.factorizations", "stage-Jacobian LU factorisations since initialization"),
     ("solver.mode_switches", "valve and flow-direction mode switches since initialization"),
+    ("solver.events", "located guard zeros (steps cut at an event) since initialization"),
+    ("solver.rejected_steps", "steps retried shorter for their error since initialization"),
 )
 
 

@@ -45,8 +45,10 @@ static void set_defaults(hm_instance *inst) {
     memset(&inst->d, 0, sizeof inst->d);
     memcpy(inst->d.p, HM_P_START, sizeof(double) * HM_NP);
     if (HM_NU) memcpy(inst->d.u, HM_U_START, sizeof(double) * HM_NU);
-    inst->d.step = HM_STEP_START;
+    inst->d.step_min = HM_STEP_MIN_START;
+    inst->d.step_max = HM_STEP_MAX_START;
     inst->d.tolerance = HM_TOL_START;
+    inst->d.error_tolerance = HM_ERR_TOL_START;
     inst->d.dirty = 1;
 }
 
@@ -154,9 +156,11 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     hm_derivatives(inst);
     for (size_t i = 0; i < n; i++) {
         fmi2ValueReference r = vr[i];
-        if (r < HM_VR_STEP) value[i] = inst->d.p[r - HM_VR_P];
-        else if (r == HM_VR_STEP) value[i] = inst->d.step;
+        if (r < HM_VR_SOLVER) value[i] = inst->d.p[r - HM_VR_P];
+        else if (r == HM_VR_STEP_MIN) value[i] = inst->d.step_min;
+        else if (r == HM_VR_STEP_MAX) value[i] = inst->d.step_max;
         else if (r == HM_VR_TOL) value[i] = inst->d.tolerance;
+        else if (r == HM_VR_ERR_TOL) value[i] = inst->d.error_tolerance;
         else if (r < HM_VR_Y) value[i] = inst->d.u[r - HM_VR_U];
         else if (r < HM_VR_X) value[i] = inst->y[r - HM_VR_Y];
         else if (r < HM_VR_DX) value[i] = inst->d.x[r - HM_VR_X];
@@ -176,7 +180,7 @@ static int check_value(hm_instance *inst, fmi2ValueReference r, double v) {
         snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g is not finite", name, v);
         return HM_FAIL;
     }
-    if (r < HM_VR_STEP) {
+    if (r < HM_VR_SOLVER) {
         int k = (int)(r - HM_VR_P);
         if (HM_P_POSITIVE[k] && !(v > 0.0)) {
             snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g must be > 0", name, v);
@@ -203,7 +207,7 @@ static int check_value(hm_instance *inst, fmi2ValueReference r, double v) {
         }
         return HM_OK;
     }
-    if (r == HM_VR_STEP || r == HM_VR_TOL) {
+    if (r >= HM_VR_SOLVER && r < HM_VR_U) {
         if (!(v > 0.0) || (inst->fmi_state & S_RUNNING)) {
             snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s must be > 0 and set before "
                      "initialization ends", name);
@@ -221,13 +225,21 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     hm_instance *inst = c;
     if (!allowed(inst, "fmi2SetReal", S_INSTANTIATED | S_INIT | S_RUNNING)) return fmi2Error;
     double trial[HM_ARR(HM_NP)], g[HM_ARR(HM_NCONSTRAINT)];
+    double step_min = inst->d.step_min, step_max = inst->d.step_max;
     memcpy(trial, inst->d.p, sizeof trial);
     for (size_t i = 0; i < n; i++) {
         if (check_value(inst, vr[i], value[i]) != HM_OK) {
             logmsg(inst, fmi2Error, "logStatusError", "%s", inst->msg);
             return fmi2Error;  /* nothing was changed */
         }
-        if (vr[i] < HM_VR_STEP) trial[vr[i] - HM_VR_P] = value[i];
+        if (vr[i] < HM_VR_SOLVER) trial[vr[i] - HM_VR_P] = value[i];
+        else if (vr[i] == HM_VR_STEP_MIN) step_min = value[i];
+        else if (vr[i] == HM_VR_STEP_MAX) step_max = value[i];
+    }
+    if (step_min > step_max) {
+        logmsg(inst, fmi2Error, "logStatusError", "fmi2SetReal: %s = %g exceeds %s = %g",
+               HM_VR_NAMES[HM_VR_STEP_MIN], step_min, HM_VR_NAMES[HM_VR_STEP_MAX], step_max);
+        return fmi2Error;  /* nothing was changed */
     }
     inst->arg[0] = trial;
     inst->res[0] = g;
@@ -239,9 +251,11 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         }
     for (size_t i = 0; i < n; i++) {
         fmi2ValueReference r = vr[i];
-        if (r < HM_VR_STEP) inst->d.p[r - HM_VR_P] = value[i];
-        else if (r == HM_VR_STEP) inst->d.step = value[i];
+        if (r < HM_VR_SOLVER) inst->d.p[r - HM_VR_P] = value[i];
+        else if (r == HM_VR_STEP_MIN) inst->d.step_min = value[i];
+        else if (r == HM_VR_STEP_MAX) inst->d.step_max = value[i];
         else if (r == HM_VR_TOL) inst->d.tolerance = value[i];
+        else if (r == HM_VR_ERR_TOL) inst->d.error_tolerance = value[i];
         else inst->d.u[r - HM_VR_U] = value[i];
     }
     inst->d.dirty = 1;

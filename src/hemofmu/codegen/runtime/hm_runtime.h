@@ -26,8 +26,11 @@ typedef struct {
     double p[HM_ARR(HM_NP)];
     double m[HM_ARR(HM_NM)];
     double latch[HM_ARR(HM_ND)];  /* latches: discrete values set at events, read by outputs */
-    double step;          /* internal step (s): steps end on multiples of it, events, comm points */
+    double step_min;      /* smallest error-controlled step (s) */
+    double step_max;      /* largest step (s): steps also end on its multiples */
     double tolerance;     /* Newton tolerance, relative and absolute */
+    double error_tolerance;  /* local error tolerance of the step-size control, rel. and abs. */
+    double h_next;        /* the step the controller proposes next (s) */
     double last_good_t;   /* fmi2LastSuccessfulTime */
     int dirty;            /* parameters/inputs/states changed: re-solve z and the modes */
     int lu_valid;         /* cached stage-Jacobian factorisation usable */
@@ -43,7 +46,8 @@ typedef struct {
     double prev_h;
     double prev_start[HM_ARR(HM_NX + HM_NZ)];
     double prev_w[HM_NW];
-    double counters[HM_NSTATS];  /* steps, Newton iterations, factorisations, mode switches */
+    double counters[HM_NSTATS];  /* steps, Newton iterations, factorisations, mode switches,
+                                  * located events, rejected steps */
 } hm_data;
 
 typedef struct {
@@ -59,6 +63,7 @@ typedef struct {
     long long int iw[HM_ARR(HM_SZ_IW)];
     double w[HM_ARR(HM_SZ_W)];
     double stage_w[HM_NW], stage_r[HM_NW];
+    double slope[HM_ARR(HM_NX)];  /* x'(t) at the start of the step being solved */
     double sens[HM_ARR(HM_NS_ROWS * HM_NS_COLS)];
     double y[HM_ARR(HM_NY)];
     double xdot[HM_ARR(HM_NX)];

@@ -5,8 +5,9 @@
  * guards (2 m - 1) g are checked; if one is negative the switching time is located by
  * Illinois regula falsi on the step length (each trial a full Newton solve, the first
  * trial from the collocation polynomial), the step is cut there, the mode toggles and
- * the algebraics are re-solved. Steps end on multiples of `step`, so the grid, and the
- * result, do not depend on where the master's communication points fall.
+ * the algebraics are re-solved. The step length is error-controlled between step_min and
+ * step_max, on levels step_max / 2^k, and steps end on multiples of their level, so on
+ * multiples of step_max: communication points on that grid do not change the result.
  */
 #include <math.h>
 #include <stdio.h>
@@ -17,6 +18,9 @@
 #define MAX_NEWTON 10
 #define MAX_HALVINGS 12
 #define EVENT_TIME_TOL 1e-10
+#define SAFETY 0.9
+#define FACTOR_MIN 0.2
+#define FACTOR_MAX 4.0
 
 static const double RADAU_C[HM_NSTAGE] = HM_RADAU_C;
 /* the predictor and the dense output below are the 2-stage collocation polynomial */
@@ -184,6 +188,7 @@ int hm_initialize(hm_instance *inst) {
     for (int i = 0; i < HM_NM; i++) d->m[i] = 0.0;
     d->lu_valid = 0;
     d->prev_valid = 0;
+    d->h_next = d->step_max;
     d->dirty = 0;
     double latch_start[HM_ARR(HM_ND)];  /* the start modes are no event: latches keep d0 */
     memcpy(latch_start, d->latch, sizeof latch_start);
@@ -264,29 +269,57 @@ static void lagrange(double th, double *l) {
     l[2] = th * (th - c1) / (1.0 - c1);
 }
 
-/* Newton start: the last step's polynomial extrapolated to the new stage times, or the
- * current point repeated when there is no usable last step (start, event, new values) */
-static void initial_stages(hm_instance *inst, double h) {
+/* Newton start: the last step's collocation polynomial extrapolated to the new stage times,
+ * or, when there is no usable last step (start, event, new values) or the new step is much
+ * longer, the explicit Euler line x0 + c h x'(0) with the algebraics held */
+static void initial_stages(hm_instance *inst, double h, const double *slope) {
     const int n = HM_NX + HM_NZ;
     hm_data *d = &inst->d;
+    int polynomial = d->prev_valid && h <= 4.0 * d->prev_h;
     for (int k = 0; k < HM_NSTAGE; k++) {
         double *stage = inst->stage_w + k * n;
-        if (d->prev_valid && h <= 2.0 * d->prev_h) {
+        if (polynomial) {
             double l[3];
             lagrange(1.0 + RADAU_C[k] * h / d->prev_h, l);
             for (int i = 0; i < n; i++)
                 stage[i] = l[0] * d->prev_start[i] + l[1] * d->prev_w[i] + l[2] * d->prev_w[n + i];
         } else {
-            memcpy(stage, d->x, HM_NX * sizeof(double));
+            for (int i = 0; i < HM_NX; i++) stage[i] = d->x[i] + RADAU_C[k] * h * slope[i];
             memcpy(stage + HM_NX, d->z, HM_NZ * sizeof(double));
         }
     }
 }
 
+/* The local error estimate of the converged stages, in units of the error tolerance: the
+ * difference to the embedded order-2 solution x0 + h (f0 + b1 f1 + b2 f2) with an explicit
+ * first node (Hairer & Wanner, Solving ODEs II, IV.8, eq. 8.19, here for 2 stages; the
+ * weights make it exact for linear x). With f_i h = (A^-1 Z)_i, Z_i = X_i - x0, it is
+ * h f0 - 9/2 Z1 + 1/2 Z2. It needs no earlier step, so it holds right after a start or an
+ * event. It is filtered through the stage iteration matrix (I - h A J, the last
+ * factorisation) so that stiff components, which the L-stable method damps, do not shrink
+ * the step (Shampine's filter, as RADAU5's (I - h gamma0 J)^-1). */
+static double step_error(hm_instance *inst, double h) {
+    const double *slope = inst->slope;
+    const int n = HM_NX + HM_NZ;
+    hm_data *d = &inst->d;
+    const double *w = inst->stage_w;
+    double e[HM_NW], worst = 0.0;
+    for (int i = 0; i < n; i++) {
+        double diff = i < HM_NX ? h * slope[i] - 4.5 * (w[i] - d->x[i]) +
+                                  0.5 * (w[n + i] - d->x[i]) : 0.0;
+        e[i] = diff;
+        e[n + i] = diff;
+    }
+    lu_solve(HM_NW, d->lu, d->piv, stage_pattern(d), e);
+    for (int k = 0; k < HM_NSTAGE; k++)
+        worst = fmax(worst, scaled_norm(HM_NX, e + k * n, w + n, d->error_tolerance));
+    return worst;
+}
+
 /* stage solve from the current point with length h; on success the end point is in the
  * last stage of inst->stage_w */
 static int try_step(hm_instance *inst, double h) {
-    initial_stages(inst, h);
+    initial_stages(inst, h, inst->slope);
     return newton_stages(inst, h);
 }
 
@@ -362,21 +395,60 @@ static void accept(hm_instance *inst, double h) {
     inst->d.counters[0] += 1.0;
 }
 
-static int step_once(hm_instance *inst, double h) {
-    for (int k = 0; k < MAX_HALVINGS; k++, h *= 0.5) {
-        if (try_step(inst, h) != HM_OK) continue;
+/* The step-size controller: desired h_new = h clamp(SAFETY err^(-1/3), FACTOR_MIN,
+ * FACTOR_MAX) for the order-2 estimate (err ~ h^3), rounded down to a level
+ * step_max / 2^k (at least step_min). Levels keep the step, and so its factorisation,
+ * unchanged while the error allows it, and their steps end on multiples of step_max. */
+static double step_level(const hm_data *d, double h, double err) {
+    double factor = err > 0.0 ? SAFETY * pow(err, -1.0 / 3.0) : FACTOR_MAX;
+    double desired = h * fmin(FACTOR_MAX, fmax(FACTOR_MIN, factor));
+    double level = d->step_max;
+    while (level > desired && 0.5 * level >= d->step_min) level *= 0.5;
+    return fmax(d->step_min, level);
+}
+
+/* one accepted step of length h, retried shorter while its error estimate exceeds the
+ * tolerance (down to step_min) or Newton fails (halved, down to any length), and cut at
+ * the first guard zero. `level` is the controller's step, of which h may be a part. */
+static int step_once(hm_instance *inst, double h, double level) {
+    hm_data *d = &inst->d;
+    double alg[HM_ARR(HM_NZ)];
+    int halvings = 0;
+    call_model(inst, hm_dae, d->t, d->x, d->z, inst->slope, alg);
+    for (;;) {
+        if (try_step(inst, h) != HM_OK) {
+            if (++halvings > MAX_HALVINGS) break;
+            h *= 0.5;
+            level = fmin(level, h);
+            continue;
+        }
+        double err = step_error(inst, h);
+        if (err > 1.0 && h > d->step_min * (1.0 + 1e-6)) {
+            d->counters[5] += 1.0;
+            level = fmin(step_level(d, h, err), 0.5 * level);
+            h = fmin(h, level);
+            continue;
+        }
+        /* a partial step (to an event or a communication point) says little about the level */
+        d->h_next = h < 0.5 * level ? level : step_level(d, level, err * pow(level / h, 3.0));
         if (end_guard(inst, h) < 0.0) {
             double h_event;
-            if (locate_event(inst, h, &h_event) != HM_OK) continue;
+            if (locate_event(inst, h, &h_event) != HM_OK) {
+                if (++halvings > MAX_HALVINGS) break;
+                h *= 0.5;
+                level = fmin(level, h);
+                continue;
+            }
             accept(inst, h_event);
-            inst->d.prev_valid = 0;
+            d->counters[4] += 1.0;
+            d->prev_valid = 0;
             return hm_consistent_modes(inst);
         }
         accept(inst, h);
         return HM_OK;
     }
     snprintf(inst->msg, HM_MSG, "Newton did not converge at t = %.9g s even with step %.3g s",
-             inst->d.t, h);
+             d->t, h);
     return HM_FAIL;
 }
 
@@ -384,10 +456,12 @@ int hm_advance(hm_instance *inst, double t_end) {
     hm_data *d = &inst->d;
     if (hm_refresh(inst) != HM_OK) return HM_FAIL;
     while (t_end - d->t > 1e-12 * (1.0 + fabs(t_end))) {
-        /* next grid point clearly ahead (a point within 1e-6 steps counts as reached) */
-        double grid = (floor(d->t / d->step + 1e-6) + 1.0) * d->step;
-        double target = grid < t_end - 1e-6 * d->step ? grid : t_end;
-        if (step_once(inst, target - d->t) != HM_OK) return HM_FAIL;
+        /* the next multiple of the step level clearly ahead (within 1e-6 counts as reached);
+         * levels divide step_max, so steps also end on its multiples */
+        double level = fmin(d->step_max, fmax(d->step_min, d->h_next));
+        double grid = (floor(d->t / level + 1e-6) + 1.0) * level;
+        double target = grid < t_end - 1e-6 * level ? grid : t_end;
+        if (step_once(inst, target - d->t, level) != HM_OK) return HM_FAIL;
         d->last_good_t = d->t;
     }
     d->t = t_end;
