@@ -1,7 +1,8 @@
 """Speed benchmark, side by side in one run: FMU kernel, fmpy, CasADi IDAS, svZeroDSolver.
 
 Figures are simulated seconds per wall second (x real time) of the `normal` scenario (and
-the kernel of `lvad`, the same loop with the POLVAD), each
+the kernel of `lvad`, the same loop with the POLVAD; the kernels at their default
+error-controlled steps and at fixed 2 ms steps, with their solver counters), each
 the median of several repeats (min and max reported, so the noise of a shared machine is
 visible), plus the ratios between them, the FMU build time and the memory of one instance.
 
@@ -31,6 +32,9 @@ from hemofmu.simulate import Experiment, simulate
 
 SVZEROD_CASES = Path(__file__).resolve().parents[2] / "shared" / "data" / "svzerod"
 SIMULATED = 60.0  # s of the normal scenario per timing
+FIXED_2MS = {"solver.step_min": 2e-3, "solver.step_max": 2e-3}
+COUNTERS = ("solver.steps", "solver.newton_iterations", "solver.factorizations",
+            "solver.mode_switches")
 
 
 Job = Callable[[], tuple[float, float]]
@@ -54,14 +58,23 @@ def timed(job: Job, repeats: int) -> dict[str, float]:
             "spread": (max(speeds) - min(speeds)) / median, "repeats": repeats}
 
 
-def kernel_job(fmu: Path) -> Job:
+def kernel_job(fmu: Path, settings: dict[str, float] | None = None) -> Job:
     """One fmi2DoStep over SIMULATED seconds (the compiled kernel alone, after init)."""
     def job() -> tuple[float, float]:
-        runner = FmuRunner(fmu)
+        runner = FmuRunner(fmu, start_values=settings)
         figures = stopwatch(lambda: runner.step_to(SIMULATED) or SIMULATED)
         runner.close()
         return figures
     return job
+
+
+def kernel_counters(fmu: Path, settings: dict[str, float] | None = None) -> dict[str, float]:
+    """The solver statistics per simulated second of one SIMULATED-second fmi2DoStep."""
+    runner = FmuRunner(fmu, start_values=settings)
+    runner.step_to(SIMULATED)
+    values = runner.get(list(COUNTERS)) / SIMULATED
+    runner.close()
+    return {f"{name}_per_s": float(v) for name, v in zip(COUNTERS, values, strict=True)}
 
 
 def fmpy_job(fmu: Path) -> Job:
@@ -132,7 +145,10 @@ def main() -> None:
         lvad = build_fmu(scenario_spec(load_model("lvad")), Path(scratch) / "lvad.fmu")
         figures = {
             "kernel_one_dostep_60s": timed(kernel_job(fmu), args.repeats),
+            "kernel_fixed_2ms_one_dostep_60s": timed(kernel_job(fmu, FIXED_2MS), args.repeats),
             "kernel_lvad_one_dostep_60s": timed(kernel_job(lvad), args.repeats),
+            "kernel_lvad_fixed_2ms_one_dostep_60s": timed(kernel_job(lvad, FIXED_2MS),
+                                                          args.repeats),
             "fmpy_simulate_fmu_cs_10ms": timed(fmpy_job(fmu), args.repeats),
             "casadi_idas_reference": timed(reference_job(), max(1, args.repeats // 2)),
             "svzerod_closed_loop_coronary_1000pts": timed(
@@ -140,14 +156,24 @@ def main() -> None:
             "svzerod_closed_loop_single_vessel_1000pts": timed(
                 svzerod_job("closedLoopHeart_singleVessel", 1000), args.repeats),
         }
+        counters = {"normal": kernel_counters(fmu),
+                    "normal_fixed_2ms": kernel_counters(fmu, FIXED_2MS),
+                    "lvad": kernel_counters(lvad),
+                    "lvad_fixed_2ms": kernel_counters(lvad, FIXED_2MS)}
         memory = instance_memory(fmu)
     kernel = figures["kernel_one_dostep_60s"]["x_real_time"]
     ratios = {f"kernel_over_{key}": kernel / value["x_real_time"]
               for key, value in figures.items() if not key.startswith("kernel_")}
+    for name, adaptive in (("normal", "kernel_one_dostep_60s"),
+                           ("lvad", "kernel_lvad_one_dostep_60s")):
+        fixed = adaptive.replace("one_dostep", "fixed_2ms_one_dostep")
+        ratios[f"{name}_adaptive_over_fixed_2ms"] = (figures[adaptive]["x_real_time"]
+                                                     / figures[fixed]["x_real_time"])
     report = {"machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
                           "processor": platform.processor() or platform.machine()},
               "scenario": "normal", "simulated_seconds_per_timing": SIMULATED,
               "fmu_build_seconds": build_seconds, "speed": figures, "ratios": ratios,
+              "solver_counters": counters,
               "memory": memory}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
