@@ -269,10 +269,12 @@ def test_equal_step_bounds_give_fixed_steps(fmus: dict[str, Path]) -> None:
 
 def test_error_controlled_steps_match_the_reference_at_a_beat_start(
         fmus: dict[str, Path]) -> None:
-    """Default settings, one doStep to the 5th beat start (75 bpm): states within 1e-5."""
+    """Error control on (steps 1e-5 to 10 ms), one doStep to the 5th beat start (75 bpm):
+    states within 1e-5 of IDAS."""
     model = load_model("normal")
     reference = simulate(model, Experiment(duration=4.0, until_periodic=False))
-    runner = FmuRunner(fmus["normal"])
+    runner = FmuRunner(fmus["normal"], start_values={"solver.step_min": 1e-5,
+                                                     "solver.step_max": 1e-2})
     runner.step_to(4.0)
     states = runner.get(model.dae.x_names)
     steps = runner.get(["solver.steps"])[0]

@@ -56,6 +56,7 @@ def test_settings_resolve_names_units_and_solver_settings() -> None:
     ("HR=fast", "HR", "NAME=VALUE"),
     ("HR=90 mmHg", "pacemaker.HR", "unit"),
     ("solver.tolerance=1e-6", "solver.tolerance", "reference solver"),
+    ("solver.step_min=0.01", "solver.step_min", "above solver.step_max"),
 ])
 def test_bad_settings_are_one_message_naming_them(item: str, named: str, word: str,
                                                   capsys: pytest.CaptureFixture[str],

@@ -89,7 +89,10 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
              "#ifndef HM_MODEL_H", "#define HM_MODEL_H", "#include <math.h>",
              f'#define HM_GUID "{guid}"']
     lines += [f"#define HM_{key.upper()} {value}" for key, value in sizes.items()]
-    lines += [f"#define HM_NSTATS {sum(v.kind == 'statistic' for v in table)}",
+    statistics = [v for v in table if v.kind == "statistic"]
+    lines += [f"#define HM_STAT_{v.name.removeprefix('solver.').upper()} {k}"
+              for k, v in enumerate(statistics)]
+    lines += [f"#define HM_NSTATS {len(statistics)}",
               f"#define HM_HAS_CS {int('cs' in fmi_types)}",
               f"#define HM_HAS_ME {int('me' in fmi_types)}",
               "#define HM_RADAU_C {" + ", ".join(repr(c) for c in radau_c) + "}"]

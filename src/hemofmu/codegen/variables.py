@@ -15,9 +15,9 @@ import numpy as np
 from hemofmu.dae import Dae
 
 SOLVER_SETTINGS = (
-    ("solver.step_min", "s", 1e-5, "smallest Radau IIA step the error control takes "
-     "(= solver.step_max: fixed steps)"),
-    ("solver.step_max", "s", 1e-2, "largest Radau IIA step (steps also end on its multiples)"),
+    ("solver.step_min", "s", 2e-3, "smallest Radau IIA step the error control takes "
+     "(= solver.step_max, the default: fixed steps, no error estimate)"),
+    ("solver.step_max", "s", 2e-3, "largest Radau IIA step (steps also end on its multiples)"),
     ("solver.tolerance", "1", 1e-6, "Newton tolerance (relative and absolute)"),
     ("solver.error_tolerance", "1", 1e-3, "local error tolerance of the step-size control "
      "(relative and absolute)"),
@@ -29,6 +29,8 @@ SOLVER_STATISTICS = (
     ("solver.mode_switches", "valve and flow-direction mode switches since initialization"),
     ("solver.events", "located guard zeros (steps cut at an event) since initialization"),
     ("solver.rejected_steps", "steps retried shorter for their error since initialization"),
+    ("solver.residual_evaluations", "stage and algebraic residual evaluations since "
+     "initialization"),
 )
 
 

@@ -125,6 +125,7 @@ int hm_solve_z(hm_instance *inst) {
     if (HM_NZ == 0) return HM_OK;
     for (int it = 0; it < 50; it++) {
         call_model(inst, hm_alg, d->t, d->x, d->z, r, jac);
+        d->counters[HM_STAT_RESIDUAL_EVALUATIONS] += 1.0;
         if (lu_factor(HM_NZ, jac, piv, pat) != HM_OK) break;
         lu_solve(HM_NZ, jac, piv, pat, r);
         for (int i = 0; i < HM_NZ; i++) d->z[i] -= r[i];
@@ -174,7 +175,7 @@ int hm_consistent_modes(hm_instance *inst) {
             return HM_OK;
         }
         d->m[which] = 1.0 - d->m[which];
-        d->counters[3] += 1.0;
+        d->counters[HM_STAT_MODE_SWITCHES] += 1.0;
     }
     snprintf(inst->msg, HM_MSG, "no consistent valve/flow-direction modes at t = %.9g s", d->t);
     return HM_FAIL;
@@ -217,7 +218,7 @@ static int factor_stage_jacobian(hm_instance *inst, double h) {
     inst->arg[4] = d->u; inst->arg[5] = d->p; inst->arg[6] = d->m;
     inst->res[0] = d->lu;
     hm_stage_jac(inst->arg, inst->res, inst->iw, inst->w, 0);
-    d->counters[2] += 1.0;
+    d->counters[HM_STAT_FACTORIZATIONS] += 1.0;
     d->lu_valid = lu_factor(HM_NW, d->lu, d->piv, stage_pattern(d)) == HM_OK;
     d->lu_h = h;
     memcpy(d->lu_m, d->m, sizeof d->lu_m);
@@ -248,9 +249,10 @@ static int newton_stages(hm_instance *inst, double h) {
         inst->arg[4] = d->u; inst->arg[5] = d->p; inst->arg[6] = d->m;
         inst->res[0] = r;
         hm_stage(inst->arg, inst->res, inst->iw, inst->w, 0);
+        d->counters[HM_STAT_RESIDUAL_EVALUATIONS] += 1.0;
         lu_solve(HM_NW, d->lu, d->piv, stage_pattern(d), r);
         for (int i = 0; i < HM_NW; i++) w[i] -= r[i];
-        d->counters[1] += 1.0;
+        d->counters[HM_STAT_NEWTON_ITERATIONS] += 1.0;
         double err = scaled_norm(HM_NW, r, w, d->tolerance);
         if (err < 1.0) return HM_OK;
         if (!isfinite(err)) return HM_FAIL;
@@ -392,7 +394,7 @@ static void accept(hm_instance *inst, double h) {
     memcpy(inst->d.x, w, HM_NX * sizeof(double));
     memcpy(inst->d.z, w + HM_NX, HM_NZ * sizeof(double));
     inst->d.t += h;
-    inst->d.counters[0] += 1.0;
+    inst->d.counters[HM_STAT_STEPS] += 1.0;
 }
 
 /* The step-size controller: desired h_new = h clamp(SAFETY err^(-1/3), FACTOR_MIN,
@@ -422,9 +424,10 @@ static int step_once(hm_instance *inst, double h, double level) {
             level = fmin(level, h);
             continue;
         }
-        double err = step_error(inst, h);
+        /* fixed steps (step_min = step_max) need no estimate */
+        double err = d->step_min < d->step_max ? step_error(inst, h) : 0.0;
         if (err > 1.0 && h > d->step_min * (1.0 + 1e-6)) {
-            d->counters[5] += 1.0;
+            d->counters[HM_STAT_REJECTED_STEPS] += 1.0;
             level = fmin(step_level(d, h, err), 0.5 * level);
             h = fmin(h, level);
             continue;
@@ -440,7 +443,7 @@ static int step_once(hm_instance *inst, double h, double level) {
                 continue;
             }
             accept(inst, h_event);
-            d->counters[4] += 1.0;
+            d->counters[HM_STAT_EVENTS] += 1.0;
             d->prev_valid = 0;
             return hm_consistent_modes(inst);
         }
