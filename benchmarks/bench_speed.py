@@ -1,8 +1,8 @@
 """Speed benchmark, side by side in one run: FMU kernel, fmpy, CasADi IDAS, svZeroDSolver.
 
 Figures are simulated seconds per wall second (x real time) of the `normal` scenario (and
-the kernel of `lvad`, the same loop with the POLVAD; the kernels at their default
-error-controlled steps and at fixed 2 ms steps, with their solver counters), each
+the kernel of `lvad`, the same loop with the POLVAD; the kernels at their default fixed
+2 ms steps and with error control on (steps 1e-5 to 10 ms), with their solver counters), each
 the median of several repeats (min and max reported, so the noise of a shared machine is
 visible), plus the ratios between them, the FMU build time and the memory of one instance.
 
@@ -32,7 +32,7 @@ from hemofmu.simulate import Experiment, simulate
 
 SVZEROD_CASES = Path(__file__).resolve().parents[2] / "shared" / "data" / "svzerod"
 SIMULATED = 60.0  # s of the normal scenario per timing
-FIXED_2MS = {"solver.step_min": 2e-3, "solver.step_max": 2e-3}
+ADAPTIVE = {"solver.step_min": 1e-5, "solver.step_max": 1e-2}
 COUNTERS = ("solver.steps", "solver.newton_iterations", "solver.factorizations",
             "solver.mode_switches")
 
@@ -145,10 +145,10 @@ def main() -> None:
         lvad = build_fmu(scenario_spec(load_model("lvad")), Path(scratch) / "lvad.fmu")
         figures = {
             "kernel_one_dostep_60s": timed(kernel_job(fmu), args.repeats),
-            "kernel_fixed_2ms_one_dostep_60s": timed(kernel_job(fmu, FIXED_2MS), args.repeats),
+            "kernel_adaptive_one_dostep_60s": timed(kernel_job(fmu, ADAPTIVE), args.repeats),
             "kernel_lvad_one_dostep_60s": timed(kernel_job(lvad), args.repeats),
-            "kernel_lvad_fixed_2ms_one_dostep_60s": timed(kernel_job(lvad, FIXED_2MS),
-                                                          args.repeats),
+            "kernel_lvad_adaptive_one_dostep_60s": timed(kernel_job(lvad, ADAPTIVE),
+                                                         args.repeats),
             "fmpy_simulate_fmu_cs_10ms": timed(fmpy_job(fmu), args.repeats),
             "casadi_idas_reference": timed(reference_job(), max(1, args.repeats // 2)),
             "svzerod_closed_loop_coronary_1000pts": timed(
@@ -157,16 +157,16 @@ def main() -> None:
                 svzerod_job("closedLoopHeart_singleVessel", 1000), args.repeats),
         }
         counters = {"normal": kernel_counters(fmu),
-                    "normal_fixed_2ms": kernel_counters(fmu, FIXED_2MS),
+                    "normal_adaptive": kernel_counters(fmu, ADAPTIVE),
                     "lvad": kernel_counters(lvad),
-                    "lvad_fixed_2ms": kernel_counters(lvad, FIXED_2MS)}
+                    "lvad_adaptive": kernel_counters(lvad, ADAPTIVE)}
         memory = instance_memory(fmu)
     kernel = figures["kernel_one_dostep_60s"]["x_real_time"]
     ratios = {f"kernel_over_{key}": kernel / value["x_real_time"]
               for key, value in figures.items() if not key.startswith("kernel_")}
-    for name, adaptive in (("normal", "kernel_one_dostep_60s"),
-                           ("lvad", "kernel_lvad_one_dostep_60s")):
-        fixed = adaptive.replace("one_dostep", "fixed_2ms_one_dostep")
+    for name, fixed in (("normal", "kernel_one_dostep_60s"),
+                        ("lvad", "kernel_lvad_one_dostep_60s")):
+        adaptive = fixed.replace("one_dostep", "adaptive_one_dostep")
         ratios[f"{name}_adaptive_over_fixed_2ms"] = (figures[adaptive]["x_real_time"]
                                                      / figures[fixed]["x_real_time"])
     report = {"machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
