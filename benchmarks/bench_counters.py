@@ -21,7 +21,7 @@ import json
 import sys
 from pathlib import Path
 
-from bench_speed import kernel_job, reference_job, svzerod_job, timed
+from bench_speed import SVZEROD_CASES, kernel_job, reference_job, svzerod_job, timed
 
 from hemofmu.codegen.variables import SOLVER_STATISTICS
 from hemofmu.fmu.kernel import kernel_of
@@ -64,17 +64,20 @@ def compare(current: dict, baseline: dict) -> tuple[list[str], list[str]]:
     return worse, better
 
 
-def wall_clock() -> dict[str, float]:
-    """x real time of the kernel (normal), IDAS and svZeroDSolver's coronary case, and ratios."""
+def wall_clock() -> dict[str, float | str]:
+    """x real time of the kernel (normal), IDAS and svZeroDSolver's coronary case (when its
+    case file is beside the checkout, in ../shared), and the ratios."""
     model = load_model("normal")
-    speeds = {"kernel_normal": timed(kernel_job(kernel_of(model), parameter_values(model)),
-                                     3)["x_real_time"],
-              "idas_reference_normal": timed(reference_job(), 1)["x_real_time"],
-              "svzerod_coronary_1000pts": timed(
-                  svzerod_job("closedLoopHeart_withCoronaries", 1000), 3)["x_real_time"]}
-    return {**speeds,
-            "kernel_over_idas": speeds["kernel_normal"] / speeds["idas_reference_normal"],
-            "kernel_over_svzerod": speeds["kernel_normal"] / speeds["svzerod_coronary_1000pts"]}
+    kernel = timed(kernel_job(kernel_of(model), parameter_values(model)), 3)["x_real_time"]
+    idas = timed(reference_job(), 1)["x_real_time"]
+    speeds: dict[str, float | str] = {"kernel_normal": kernel, "idas_reference_normal": idas,
+                                      "kernel_over_idas": kernel / idas}
+    case = "closedLoopHeart_withCoronaries"
+    if not (SVZEROD_CASES / f"{case}.json").exists():
+        speeds["svzerod"] = f"not timed: {SVZEROD_CASES / case}.json not found"
+        return speeds
+    svzerod = timed(svzerod_job(case, 1000), 3)["x_real_time"]
+    return {**speeds, "svzerod_coronary_1000pts": svzerod, "kernel_over_svzerod": kernel / svzerod}
 
 
 def main() -> int:
