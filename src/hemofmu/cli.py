@@ -98,6 +98,23 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_jacobian(args: argparse.Namespace) -> int:
+    """Linearise a scenario over its last steady beat; write jacobian.json and the figure."""
+    from hemofmu.outputs import json_writer, write_outputs
+    from hemofmu.runner import run_scenario
+    from hemofmu.studies.jacobian import linearise_last_beat, plot_time_constants, summary
+
+    linearisation = linearise_last_beat(run_scenario(args.scenario, solver=args.solver))
+    figures = summary(linearisation)
+    out = Path(args.out)
+    write_outputs(out, {"jacobian.json": json_writer({"scenario": args.scenario, **figures}),
+                        "time_constants.png": lambda p: plot_time_constants(linearisation, p)})
+    print(f"fastest time constant {figures['fastest_time_constant_ms']:.3f} ms, stiffness "
+          f"ratio {figures['stiffness_ratio_min']:.3g}-{figures['stiffness_ratio_max']:.3g}, "
+          f"{figures['mode_combinations_met']} mode combinations; wrote {out}")
+    return 0
+
+
 def cmd_cache(args: argparse.Namespace) -> int:
     """Show the kernel cache (folder, kernels, size), or empty it with --clear."""
     from hemofmu.codegen.cache import cache_folder, cached_kernels, clear_cache
@@ -167,6 +184,11 @@ def parser() -> argparse.ArgumentParser:
     fitting.add_argument("--write", action="store_true",
                          help="store the fitted values in models/parameters/")
     fitting.set_defaults(func=cmd_fit_vad)
+    jac = sub.add_parser("jacobian", help="eigenvalues of the linearised DAE over one beat")
+    jac.add_argument("scenario")
+    jac.add_argument("--out", required=True)
+    jac.add_argument("--solver", default="kernel", choices=("kernel", "reference"))
+    jac.set_defaults(func=cmd_jacobian)
     cache = sub.add_parser("cache", help="show the compiled-kernel cache; --clear empties it")
     cache.add_argument("--clear", action="store_true")
     cache.set_defaults(func=cmd_cache)

@@ -1,0 +1,1 @@
+"""Studies over many runs or many linearisations: Jacobians, sensitivities, calibration."""
