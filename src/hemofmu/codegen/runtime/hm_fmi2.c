@@ -120,7 +120,8 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     hm_instance *inst = c;
     if (!allowed(inst, "fmi2ExitInitializationMode", S_INIT)) return fmi2Error;
-    if (hm_initialize(inst) != HM_OK) return fail(inst, fmi2Error);
+    if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
+    inst->restored = 0;
     inst->d.last_good_t = inst->d.t;
     inst->fmi_state = inst->type == fmi2CoSimulation ? S_STEP : S_EVENT;
     return fmi2OK;
@@ -137,13 +138,18 @@ fmi2Status fmi2Reset(fmi2Component c) {
     hm_instance *inst = c;
     if (!inst) return fmi2Error;
     set_defaults(inst);
+    inst->restored = 0;
     inst->fmi_state = S_INSTANTIATED;
     return fmi2OK;
 }
 
 /* ---- values ---- */
 int ensure_current(hm_instance *inst) {
-    if (inst->fmi_state == S_INIT) return hm_initialize(inst);
+    /* initialization starts from the start values, unless an FMU state was set */
+    if (inst->fmi_state == S_INIT && !inst->restored) return hm_initialize(inst);
+    /* model exchange in continuous time: the algebraics follow the new values, the modes
+     * change only in event mode (fmi2NewDiscreteStates) */
+    if (inst->fmi_state == S_CONT) return inst->d.dirty ? hm_solve_z(inst) : HM_OK;
     return hm_refresh(inst);
 }
 
@@ -297,9 +303,35 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ---- FMU state ---- */
 typedef struct { unsigned magic; unsigned size; char guid[64]; hm_data d; } hm_saved;
 
+static int all_finite(const double *v, int n) {
+    for (int i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* a state of this FMU (magic, size, GUID over its fixed length) with finite values and
+ * modes of 0 or 1; logs why not */
+static int valid_state(hm_instance *inst, const char *fn, const hm_saved *s) {
+    const hm_data *d = s ? &s->d : NULL;
+    const char *why = NULL;
+    if (!s || s->magic != STATE_MAGIC || s->size != sizeof(hm_saved) ||
+        memcmp(s->guid, HM_GUID, sizeof HM_GUID) != 0)
+        why = "not a state of this FMU";
+    else if (!isfinite(d->t) || !all_finite(d->x, HM_NX) || !all_finite(d->z, HM_NZ) ||
+             !all_finite(d->u, HM_NU) || !all_finite(d->p, HM_NP) ||
+             !all_finite(d->latch, HM_ND))
+        why = "it holds a value that is not finite";
+    else
+        for (int i = 0; i < HM_NM; i++)
+            if (d->m[i] != 0.0 && d->m[i] != 1.0) why = "it holds a mode other than 0 or 1";
+    if (why) logmsg(inst, fmi2Error, "logStatusError", "%s: %s", fn, why);
+    return why == NULL;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
     hm_instance *inst = c;
-    if (!allowed(inst, "fmi2GetFMUstate", S_AFTER_INST)) return fmi2Error;
+    if (!allowed(inst, "fmi2GetFMUstate", S_ANY | S_ERROR)) return fmi2Error;
+    if (!state) return no_such(inst, "fmi2GetFMUstate (state is NULL)", 1);
     hm_saved *s = *state ? *state : inst->cb->allocateMemory(1, sizeof(hm_saved));
     if (!s) return fmi2Error;
     s->magic = STATE_MAGIC;
@@ -313,13 +345,10 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     hm_instance *inst = c;
     const hm_saved *s = state;
-    if (!allowed(inst, "fmi2SetFMUstate", S_AFTER_INST)) return fmi2Error;
-    if (!s || s->magic != STATE_MAGIC || s->size != sizeof(hm_saved) ||
-        strcmp(s->guid, HM_GUID) != 0) {
-        logmsg(inst, fmi2Error, "logStatusError", "fmi2SetFMUstate: not a state of this FMU");
-        return fmi2Error;
-    }
+    if (!allowed(inst, "fmi2SetFMUstate", S_ANY | S_ERROR)) return fmi2Error;
+    if (!valid_state(inst, "fmi2SetFMUstate", s)) return fmi2Error;
     inst->d = s->d;
+    if (inst->fmi_state & (S_INSTANTIATED | S_INIT)) inst->restored = 1;
     return fmi2OK;
 }
 
@@ -332,7 +361,8 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    (void)c; (void)state;
+    (void)state;
+    if (!c || !size) return fmi2Error;
     *size = sizeof(hm_saved);
     return fmi2OK;
 }
@@ -340,7 +370,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[],
                                  size_t size) {
     hm_instance *inst = c;
-    if (!inst || !state || size < sizeof(hm_saved)) return fmi2Error;
+    if (!inst || !state || !bytes || size < sizeof(hm_saved)) return fmi2Error;
     memcpy(bytes, state, sizeof(hm_saved));
     return fmi2OK;
 }
@@ -349,18 +379,14 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
                                    fmi2FMUstate *state) {
     hm_instance *inst = c;
     hm_saved probe;
-    if (!inst) return fmi2Error;
+    if (!inst || !bytes || !state) return fmi2Error;
     if (size != sizeof(hm_saved)) {
         logmsg(inst, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %zu bytes, expected"
                " %zu", size, sizeof(hm_saved));
         return fmi2Error;
     }
     memcpy(&probe, bytes, sizeof probe);
-    if (probe.magic != STATE_MAGIC || strcmp(probe.guid, HM_GUID) != 0) {
-        logmsg(inst, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: not a state of "
-               "this FMU");
-        return fmi2Error;
-    }
+    if (!valid_state(inst, "fmi2DeSerializeFMUstate", &probe)) return fmi2Error;
     hm_saved *s = inst->cb->allocateMemory(1, sizeof(hm_saved));
     if (!s) return fmi2Error;
     *s = probe;

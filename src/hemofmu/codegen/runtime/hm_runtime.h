@@ -53,6 +53,7 @@ typedef struct {
 typedef struct {
     hm_data d;
     int fmi_state;
+    int restored;         /* an FMU state was set before initialization ended: keep it */
     fmi2Type type;
     int logging_on;
     char name[128];

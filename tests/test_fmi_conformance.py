@@ -1,0 +1,139 @@
+"""FMI 2.0 conformance found by abuse testing (issue 13, items 1, 2 and 4): modes change only
+in event mode under model exchange, an FMU state set before initialization ends is kept,
+FMU states can be got and set before initialization (as the standard allows), and a
+deserialized state with a non-finite value is refused."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Model, FMU2Slave
+
+from hemofmu.fmu.kernel import kernel_of
+from hemofmu.model import load_model
+from hemofmu.scenarios import UNITS
+
+MARKER = 77.123456789  # a heart rate whose 8 bytes are found in a serialized state
+
+
+class Unzipped:
+    """An FMU extracted once, its value references by name, instances made on demand."""
+
+    def __init__(self, fmu: Path) -> None:
+        self.description = read_model_description(str(fmu))
+        self.folder = extract(str(fmu))
+        self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
+
+    def slave(self, name: str) -> FMU2Slave:
+        slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.folder,
+                          modelIdentifier=self.description.coSimulation.modelIdentifier,
+                          instanceName=name)
+        slave.instantiate()
+        return slave
+
+    def model(self) -> FMU2Model:
+        model = FMU2Model(guid=self.description.guid, unzipDirectory=self.folder,
+                          modelIdentifier=self.description.modelExchange.modelIdentifier,
+                          instanceName="me")
+        model.instantiate()
+        return model
+
+
+@pytest.fixture(scope="module")
+def normal() -> Iterator[Unzipped]:
+    unzipped = Unzipped(kernel_of(load_model("normal")))
+    yield unzipped
+    shutil.rmtree(unzipped.folder, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def coronary_me() -> Iterator[Unzipped]:
+    unzipped = Unzipped(kernel_of(load_model("coronary", folder=UNITS), ("me",)))
+    yield unzipped
+    shutil.rmtree(unzipped.folder, ignore_errors=True)
+
+
+def initialized(slave: FMU2Slave) -> FMU2Slave:
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    return slave
+
+
+def states(fmu: Unzipped, slave: FMU2Slave) -> np.ndarray:
+    names = [v.name for v in fmu.description.modelVariables if v.name.startswith("der(")]
+    return np.array(slave.getReal([fmu.vr[n[4:-1]] for n in names]))
+
+
+def test_model_exchange_changes_modes_only_in_event_mode(coronary_me: Unzipped) -> None:
+    model = coronary_me.model()
+    model.setupExperiment(startTime=0.0)
+    model.enterInitializationMode()
+    model.exitInitializationMode()
+    model.newDiscreteStates()
+    model.enterContinuousTimeMode()
+    switches = [coronary_me.vr["solver.mode_switches"]]
+    before = model.getReal(switches)[0]
+    model.setReal([coronary_me.vr["P_il"]], [0.0])  # every inflow reverses
+    nx = len(coronary_me.description.derivatives)
+    model.getDerivatives((ctypes.c_double * nx)(), nx)
+    assert model.getReal(switches)[0] == before
+    model.enterEventMode()
+    model.newDiscreteStates()
+    assert model.getReal(switches)[0] > before
+    model.terminate()
+    model.freeInstance()
+
+
+def test_a_state_set_in_initialization_mode_is_kept(normal: Unzipped) -> None:
+    original = initialized(normal.slave("original"))
+    original.doStep(0.0, 2.0)
+    saved = original.serializeFMUstate(original.getFMUstate())
+    original.doStep(2.0, 0.5)
+    for phase in ("instantiated", "initialization"):
+        copy = normal.slave(phase)
+        copy.setupExperiment(startTime=2.0)
+        if phase == "initialization":
+            copy.enterInitializationMode()
+        copy.setFMUstate(copy.deSerializeFMUstate(saved))
+        if phase == "instantiated":
+            copy.enterInitializationMode()
+        copy.exitInitializationMode()
+        copy.doStep(2.0, 0.5)
+        assert np.array_equal(states(normal, copy), states(normal, original)), phase
+        copy.terminate()
+        copy.freeInstance()
+    original.terminate()
+    original.freeInstance()
+
+
+def test_states_can_be_got_and_set_before_initialization(normal: Unzipped) -> None:
+    slave = normal.slave("fresh")
+    state = slave.getFMUstate()
+    slave.setFMUstate(state)
+    slave.freeFMUstate(state)
+    slave.freeInstance()
+
+
+@pytest.mark.parametrize("corruption", ["nan", "inf"])
+def test_a_deserialized_state_with_a_non_finite_value_is_refused(normal: Unzipped,
+                                                                 corruption: str) -> None:
+    slave = normal.slave("corrupt")
+    slave.setReal([normal.vr["HR"]], [MARKER])
+    initialized(slave)
+    blob = bytearray(slave.serializeFMUstate(slave.getFMUstate()))
+    at = bytes(blob).find(struct.pack("<d", MARKER))
+    assert at >= 0
+    blob[at:at + 8] = struct.pack("<d", float(corruption))
+    with pytest.raises(FMICallException):
+        slave.deSerializeFMUstate(bytes(blob))
+    slave.terminate()
+    slave.freeInstance()
