@@ -1,0 +1,1 @@
+"""Solvers on top of the reference simulator: periodic steady state by Newton shooting."""
