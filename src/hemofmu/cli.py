@@ -51,7 +51,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from hemofmu.runner import run_scenario, write_run
 
     run = run_scenario(args.scenario, args.duration, solver=args.solver,
-                       settings=tuple(args.set))
+                       settings=tuple(args.set), steady=args.steady)
     out = Path(args.out) if args.out else Path("out") / args.scenario
     write_run(out, run)
     print(format_table(run.summary))
@@ -150,9 +150,14 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, help="simulate exactly S seconds (default: "
                      "until periodic steady state, at most the scenario's duration)")
     sim.add_argument("--out", help="output folder (default out/SCENARIO)")
-    sim.add_argument("--solver", default="kernel", choices=("kernel", "reference"),
-                     help="kernel: the compiled FMU of the netlist (cached); reference: "
+    sim.add_argument("--solver", choices=("kernel", "reference"),
+                     help="kernel (default with --steady beats): the compiled FMU of the "
+                     "netlist (cached); reference (required by --steady shooting): "
                      "CasADi IDAS with every event located")
+    sim.add_argument("--steady", default="beats", choices=("beats", "shooting"),
+                     help="beats: simulate beat after beat to periodic steady state; "
+                     "shooting: Newton shooting on the beat map (exact monodromy, Floquet "
+                     "multipliers in the summary), then 5 beats from it")
     sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE[UNIT]",
                      help="change a parameter (path, short name or unique suffix) or a "
                      "kernel solver setting; repeatable")

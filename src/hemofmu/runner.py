@@ -17,6 +17,7 @@ from hemofmu.outputs import json_writer, timeseries_columns, write_outputs
 from hemofmu.plots import plot_pump, plot_pv_loops, plot_waveforms
 from hemofmu.result import Result
 from hemofmu.simulate import Experiment, simulate
+from hemofmu.solve.shooting import shooting_run
 
 
 @dataclass(frozen=True)
@@ -29,17 +30,27 @@ class Run:
 
 
 SOLVERS = ("kernel", "reference")
+STEADY = ("beats", "shooting")
 
 
 def run_scenario(name: str, duration: float | None = None, show_progress: bool = True,
-                 root: Path | None = None, solver: str = "kernel",
-                 settings: tuple[str, ...] = ()) -> Run:
+                 root: Path | None = None, solver: str | None = None,
+                 settings: tuple[str, ...] = (), steady: str = "beats") -> Run:
     """Simulate scenario `name` to periodic steady state (or `duration` s, if given).
 
     `solver` is "kernel" (the compiled FMU of the scenario's netlist, from the kernel cache,
     in co-simulation through fmpy) or "reference" (CasADi IDAS, every event located);
-    `settings` are `--set NAME=VALUE[UNIT]` items (hemofmu.fmu.settings).
+    `settings` are `--set NAME=VALUE[UNIT]` items (hemofmu.fmu.settings). `steady` is
+    "beats" (simulate beat after beat) or "shooting" (Newton shooting on the reference
+    solver, hemofmu.solve.shooting, then a few beats from the periodic state; solver
+    defaults to "kernel" for beats and must be "reference" for shooting).
     """
+    if steady not in STEADY:
+        raise InputError("--steady", steady, f"unknown method; choose {', '.join(STEADY)}")
+    solver = solver or ("reference" if steady == "shooting" else "kernel")
+    if steady == "shooting" and (solver != "reference" or duration is not None):
+        raise InputError("--steady", steady, "shooting runs use the reference solver "
+                         "to periodic steady state (no --solver kernel, no --duration)")
     if solver not in SOLVERS:
         raise InputError("--solver", solver, f"unknown solver; choose {', '.join(SOLVERS)}")
     model = load_model(name, root)
@@ -48,6 +59,9 @@ def run_scenario(name: str, duration: float | None = None, show_progress: bool =
         raise InputError("--set", next(iter(solver_settings)), "solver settings are the "
                          "kernel's; the reference solver has none")
     model = model.with_values(changes)
+    if steady == "shooting":
+        result, facts = shooting_run(model)
+        return Run(model, result, {**summarize(result), **facts})
     total = duration if duration is not None else model.scenario.duration
     experiment = Experiment(duration=total, until_periodic=duration is None)
     with tqdm(total=round(total, 1), unit="s", desc=name, leave=False,

@@ -36,6 +36,7 @@ from hemofmu.simulate import (
     _locate,
     _settled,
     _to_result,
+    c_stderr_silenced,
 )
 
 RESIDUAL_TOLERANCE = 1e-8  # max |Phi(x) - x| / max(|x|, 1) at convergence
@@ -93,10 +94,21 @@ class Sensitivities:
         self.jump_map = _jump_terms(dae)
 
     def segment(self, s: State, h: float) -> np.ndarray:
-        """d x(s.t + h) / d x(s.t) with the modes of s (identity for an empty segment)."""
+        """d x(s.t + h) / d x(s.t) with the modes of s (identity for an empty segment); a
+        segment IDAS gives up on is differentiated as two halves."""
         if h <= 1e-12:
             return np.eye(len(s.x))
-        return np.asarray(self.segment_map(s.x, s.z, np.concatenate([s.p, s.u, s.m, [s.t, h]])))
+        try:
+            with c_stderr_silenced():
+                return np.asarray(self.segment_map(s.x, s.z,
+                                                   np.concatenate([s.p, s.u, s.m, [s.t, h]])))
+        except RuntimeError as exc:
+            if h < 1e-6:
+                raise SimulationError(f"IDAS sensitivities failed on [{s.t:.6f}, "
+                                      f"{s.t + h:.6f}] s") from exc
+        xs, zs = self.solver.advance(s.t, h / 2, s.x, s.z, s.u, s.p, s.m, 1)
+        middle = s.moved(s.t + h / 2, xs[:, 0], zs[:, 0])
+        return self.segment(middle, h / 2) @ self.segment(s, h / 2)
 
     def jump(self, before: State, after: State, sens: np.ndarray) -> np.ndarray:
         """S+ from S- at an event: the guard that crossed fixes dtau/dx0, the rates jump."""
@@ -256,3 +268,12 @@ def shoot(model: Model, experiment: Experiment | None = None,
         s = State(s.t, x, z, s.u, s.p, m, s.d)
     raise SimulationError(f"{model.scenario.name}: shooting did not converge: iteration "
                           f"{MAX_ITERATIONS}, residual {residuals[-1]:.3e}")
+
+
+def shooting_run(model: Model, beats: int = WARMUP_BEATS) -> tuple[Result, dict]:
+    """Shoot to periodic steady state, then simulate `beats` beats from it (reference
+    solver): the Result and the shooting facts for the summary."""
+    experiment = Experiment(duration=math.inf)
+    found, solver = shoot(model, experiment)
+    _, result = simulate_beats(model, solver, found.state, beats, experiment)
+    return result, found.summary()
