@@ -18,10 +18,10 @@ from hemofmu.runloop import next_beat_end
 from hemofmu.simulate import Experiment, ReferenceSolver, ReferenceStepper
 from hemofmu.solve.shooting import (
     RESIDUAL_TOLERANCE,
-    _start,
     final_parameters,
     scaled_residual,
     shoot,
+    start_state,
 )
 
 MAX_BEATS = 400
@@ -33,7 +33,7 @@ def beats_to_tolerance(name: str) -> dict[str, float | int]:
     model = load_model(name)
     experiment = Experiment(duration=math.inf)
     solver = ReferenceSolver(model.dae, experiment.rtol, experiment.atol)
-    stepper = ReferenceStepper(solver, _start(model, solver, final_parameters(model)),
+    stepper = ReferenceStepper(solver, start_state(model, solver, final_parameters(model)),
                                experiment)
     moving = moving_states(model.dae)
     residual, beats = math.inf, 0

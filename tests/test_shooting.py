@@ -23,8 +23,8 @@ def test_monodromy_matches_central_differences() -> None:
     the beat map; the differences run at rtol 1e-11, lest IDAS's noise swamp them."""
     model, experiment = load_model("normal"), Experiment(duration=np.inf)
     solver = ReferenceSolver(model.dae, experiment.rtol, experiment.atol)
-    stepper, _ = simulate_beats(model, solver, shooting._start(model, solver, model.parameters),
-                                5, experiment)
+    start = shooting.start_state(model, solver, model.parameters)
+    stepper, _ = simulate_beats(model, solver, start, 5, experiment)
     s, t_end = stepper.s, stepper.s.t + 0.8
     moving = moving_states(model.dae)
     _, total = beat_map(solver, Sensitivities(solver), s, t_end, experiment)

@@ -176,7 +176,7 @@ class State:
         return State(t, x, z, self.u, self.p, self.m, self.d)
 
 
-def _locate(solver: ReferenceSolver, s: State, h: float, tol: float) -> State:
+def locate_event(solver: ReferenceSolver, s: State, h: float, tol: float) -> State:
     """Illinois regula falsi for the first guard zero in (s.t, s.t + h]: the state just past it.
 
     The trial integrations restart IDAS from the output point s, whose algebraics are only as
@@ -207,7 +207,7 @@ def _locate(solver: ReferenceSolver, s: State, h: float, tol: float) -> State:
     return s.moved(s.t + b, xb, zb)
 
 
-def _advance_robustly(solver: ReferenceSolver, s: State, span: float,
+def advance_robustly(solver: ReferenceSolver, s: State, span: float,
                       dt: float) -> tuple[np.ndarray, np.ndarray, float]:
     """advance() over `span`, retried over a quarter of it (down to one output point) when
     IDAS gives up on the long stretch; returns the points and the span actually covered."""
@@ -227,7 +227,7 @@ def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol
     """Integrate to t_end, locating and applying every mode switch; returns (state, #events)."""
     located = 0
     while t_end - s.t > 1e-12:
-        xs, zs, span = _advance_robustly(solver, s, t_end - s.t, dt)
+        xs, zs, span = advance_robustly(solver, s, t_end - s.t, dt)
         n = xs.shape[1]
         times = s.t + span * np.arange(1, n + 1) / n
         if span == t_end - s.t:
@@ -243,22 +243,22 @@ def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol
             continue
         if crossed > 0:
             s = s.moved(times[crossed - 1], xs[:, crossed - 1], zs[:, crossed - 1])
-        s = _locate(solver, s, times[crossed] - s.t, tol)
+        s = locate_event(solver, s, times[crossed] - s.t, tol)
         before = s.m
-        s = _settled(solver, s, s.p)
+        s = settled(solver, s, s.p)
         located += int(np.any(s.m != before))
         trace.add(s)
     return s, located
 
 
-def _settled(solver: ReferenceSolver, s: State, p: np.ndarray) -> State:
+def settled(solver: ReferenceSolver, s: State, p: np.ndarray) -> State:
     """The state with parameters p, its modes made consistent and its latches updated."""
     m, z = solver.consistent_modes(s.t, s.x, s.z, s.u, p, s.m)
     d = solver.latched(s.t, s.x, z, s.u, p, m, s.d, s.m)
     return State(s.t, s.x, z, s.u, p, m, d)
 
 
-def _to_result(dae: Dae, trace: Trace, outcome: LoopOutcome, located: int) -> Result:
+def to_result(dae: Dae, trace: Trace, outcome: LoopOutcome, located: int) -> Result:
     n = len(trace.t)
     columns = [np.array(trace.t)[None, :], np.array(trace.x).T, np.array(trace.z).T,
                np.tile(np.array(dae.u_start, dtype=float)[:, None], (1, n)),
@@ -301,7 +301,7 @@ class ReferenceStepper:
         """Change a parameter; the modes and algebraics are made consistent again."""
         p = self.s.p.copy()
         p[self.solver.dae.index("p", name)] = value
-        self.s = _settled(self.solver, self.s, p)
+        self.s = settled(self.solver, self.s, p)
         self.trace.add(self.s)
 
 
@@ -319,4 +319,4 @@ def simulate(model: Model, experiment: Experiment,
     outcome = run_loop(dae, p, stepper, experiment.duration, experiment.until_periodic,
                        (experiment.periodic_tolerance, experiment.min_beats),
                        model.events + experiment.events, progress)
-    return _to_result(dae, stepper.trace, outcome, stepper.located)
+    return to_result(dae, stepper.trace, outcome, stepper.located)

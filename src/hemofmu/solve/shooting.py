@@ -32,11 +32,11 @@ from hemofmu.simulate import (
     ReferenceStepper,
     SimulationError,
     State,
-    _advance_robustly,
-    _locate,
-    _settled,
-    _to_result,
+    advance_robustly,
     c_stderr_silenced,
+    locate_event,
+    settled,
+    to_result,
 )
 
 RESIDUAL_TOLERANCE = 1e-8  # max |Phi(x) - x| / max(|x|, 1) at convergence
@@ -139,7 +139,7 @@ def _segment_end(solver: ReferenceSolver, s: State, t_end: float, dt: float,
                  tol: float) -> tuple[State, bool]:
     """Integrate with fixed modes to the first guard zero (located) or t_end: (state, event?)."""
     while t_end - s.t > 1e-12:
-        xs, zs, span = _advance_robustly(solver, s, t_end - s.t, dt)
+        xs, zs, span = advance_robustly(solver, s, t_end - s.t, dt)
         n = xs.shape[1]
         times = s.t + span * np.arange(1, n + 1) / n
         if span == t_end - s.t:
@@ -148,7 +148,7 @@ def _segment_end(solver: ReferenceSolver, s: State, t_end: float, dt: float,
             if np.min(solver.signed_guards(times[k], xs[:, k], zs[:, k], s.u, s.p, s.m)) < 0:
                 if k > 0:
                     s = s.moved(times[k - 1], xs[:, k - 1], zs[:, k - 1])
-                return _locate(solver, s, times[k] - s.t, tol), True
+                return locate_event(solver, s, times[k] - s.t, tol), True
         s = s.moved(times[-1], xs[:, -1], zs[:, -1])
     return s, False
 
@@ -163,7 +163,7 @@ def beat_map(solver: ReferenceSolver, sens: Sensitivities, s: State, t_end: floa
         total = sens.segment(s, end.t - s.t) @ total
         if not event:
             return end, total
-        after = _settled(solver, end, end.p)
+        after = settled(solver, end, end.p)
         if np.any(after.m != end.m):
             total = sens.jump(end, after, total)
         s = after
@@ -177,7 +177,7 @@ def final_parameters(model: Model) -> np.ndarray:
     return p
 
 
-def _start(model: Model, solver: ReferenceSolver, p: np.ndarray) -> State:
+def start_state(model: Model, solver: ReferenceSolver, p: np.ndarray) -> State:
     """The model's start state with parameters p, modes and algebraics consistent."""
     dae = model.dae
     x0, z0 = (np.asarray(v).ravel() for v in dae.f_start(p))
@@ -193,7 +193,7 @@ def simulate_beats(model: Model, solver: ReferenceSolver, s: State, beats: int,
     t_end = s.t + beats / phase_rates(model.dae, s.p)[PHASE_STATE]
     outcome = run_loop(model.dae, s.p, stepper, t_end, False,
                        (experiment.periodic_tolerance, experiment.min_beats), (), None)
-    return stepper, _to_result(model.dae, stepper.trace, outcome, stepper.located)
+    return stepper, to_result(model.dae, stepper.trace, outcome, stepper.located)
 
 
 def scaled_residual(x: np.ndarray, x_next: np.ndarray) -> float:
@@ -249,7 +249,8 @@ def shoot(model: Model, experiment: Experiment | None = None,
                               "heart-pump period of 1 beat")
     solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)
     sens = Sensitivities(solver)
-    stepper, _ = simulate_beats(model, solver, _start(model, solver, p), warmup_beats, experiment)
+    stepper, _ = simulate_beats(model, solver, start_state(model, solver, p), warmup_beats,
+                                experiment)
     s, moving, volume = stepper.s, moving_states(dae), VolumeConstraint(dae, p)
     residuals: list[float] = []
     for iteration in range(MAX_ITERATIONS + 1):
