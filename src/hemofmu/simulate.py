@@ -222,33 +222,39 @@ def advance_robustly(solver: ReferenceSolver, s: State, span: float,
             span = span / 4 if n > 1 else span / 2
 
 
-def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol: float,
-                 trace: Trace) -> tuple[State, int]:
-    """Integrate to t_end, locating and applying every mode switch; returns (state, #events)."""
-    located = 0
+def next_event(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol: float,
+               trace: Trace | None = None) -> tuple[State, bool]:
+    """Integrate with fixed modes to the first guard zero, located to `tol` (True), or to
+    t_end (False); the output points on the way go to `trace` if given."""
     while t_end - s.t > 1e-12:
         xs, zs, span = advance_robustly(solver, s, t_end - s.t, dt)
         n = xs.shape[1]
         times = s.t + span * np.arange(1, n + 1) / n
         if span == t_end - s.t:
             times[-1] = t_end
-        crossed = None
         for k in range(n):
             if np.min(solver.signed_guards(times[k], xs[:, k], zs[:, k], s.u, s.p, s.m)) < 0:
-                crossed = k
-                break
-            trace.add(s.moved(times[k], xs[:, k], zs[:, k]))
-        if crossed is None:  # the whole span (maybe shortened by a retry) is clean
-            s = s.moved(times[-1], xs[:, -1], zs[:, -1])
-            continue
-        if crossed > 0:
-            s = s.moved(times[crossed - 1], xs[:, crossed - 1], zs[:, crossed - 1])
-        s = locate_event(solver, s, times[crossed] - s.t, tol)
+                if k > 0:
+                    s = s.moved(times[k - 1], xs[:, k - 1], zs[:, k - 1])
+                return locate_event(solver, s, times[k] - s.t, tol), True
+            if trace is not None:
+                trace.add(s.moved(times[k], xs[:, k], zs[:, k]))
+        s = s.moved(times[-1], xs[:, -1], zs[:, -1])  # the span (maybe shortened) is clean
+    return s, False
+
+
+def _run_stretch(solver: ReferenceSolver, s: State, t_end: float, dt: float, tol: float,
+                 trace: Trace) -> tuple[State, int]:
+    """Integrate to t_end, locating and applying every mode switch; returns (state, #events)."""
+    located = 0
+    while True:
+        s, event = next_event(solver, s, t_end, dt, tol, trace)
+        if not event:
+            return s, located
         before = s.m
         s = settled(solver, s, s.p)
         located += int(np.any(s.m != before))
         trace.add(s)
-    return s, located
 
 
 def settled(solver: ReferenceSolver, s: State, p: np.ndarray) -> State:

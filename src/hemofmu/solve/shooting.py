@@ -32,9 +32,8 @@ from hemofmu.simulate import (
     ReferenceStepper,
     SimulationError,
     State,
-    advance_robustly,
     c_stderr_silenced,
-    locate_event,
+    next_event,
     settled,
     to_result,
 )
@@ -135,31 +134,13 @@ def _jump_terms(dae: Dae) -> ca.Function:
     return dae.function("jump_terms", [dae.ode, g_x, g_t], ["ode", "g_x", "g_t"])
 
 
-def _segment_end(solver: ReferenceSolver, s: State, t_end: float, dt: float,
-                 tol: float) -> tuple[State, bool]:
-    """Integrate with fixed modes to the first guard zero (located) or t_end: (state, event?)."""
-    while t_end - s.t > 1e-12:
-        xs, zs, span = advance_robustly(solver, s, t_end - s.t, dt)
-        n = xs.shape[1]
-        times = s.t + span * np.arange(1, n + 1) / n
-        if span == t_end - s.t:
-            times[-1] = t_end
-        for k in range(n):
-            if np.min(solver.signed_guards(times[k], xs[:, k], zs[:, k], s.u, s.p, s.m)) < 0:
-                if k > 0:
-                    s = s.moved(times[k - 1], xs[:, k - 1], zs[:, k - 1])
-                return locate_event(solver, s, times[k] - s.t, tol), True
-        s = s.moved(times[-1], xs[:, -1], zs[:, -1])
-    return s, False
-
-
 def beat_map(solver: ReferenceSolver, sens: Sensitivities, s: State, t_end: float,
              experiment: Experiment) -> tuple[State, np.ndarray]:
     """Phi: the hybrid state at t_end (s) from s, and the exact dx(t_end)/dx(s.t)."""
     total = np.eye(len(s.x))
     while True:
-        end, event = _segment_end(solver, s, t_end, experiment.output_interval,
-                                  experiment.event_time_tolerance)
+        end, event = next_event(solver, s, t_end, experiment.output_interval,
+                                experiment.event_time_tolerance)
         total = sens.segment(s, end.t - s.t) @ total
         if not event:
             return end, total
