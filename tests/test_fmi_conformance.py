@@ -1,27 +1,43 @@
-"""FMI 2.0 conformance found by abuse testing (issue 13, items 1, 2 and 4): modes change only
-in event mode under model exchange, an FMU state set before initialization ends is kept,
-FMU states can be got and set before initialization (as the standard allows), and a
-deserialized state with a non-finite value is refused."""
+"""FMI 2.0 conformance found by abuse testing (issue 13, items 1-4): modes change only in
+event mode under model exchange, an FMU state set before initialization ends is kept, FMU
+states can be got and set before initialization (as the standard allows), a deserialized
+state with a non-finite value is refused, and a discarded step leaves the slave in the
+step-failed state with a message that names the parameters changed before it."""
 
 from __future__ import annotations
 
 import ctypes
 import shutil
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Model, FMU2Slave
+from fmpy.fmi2 import (
+    FMU2Model,
+    FMU2Slave,
+    defaultCallbacks,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Discard,
+    fmi2Error,
+    fmi2LastSuccessfulTime,
+    fmi2Terminated,
+    printLogMessage,
+)
+from fmpy.logging import addLoggerProxy
 
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.model import load_model
 from hemofmu.scenarios import UNITS
 
 MARKER = 77.123456789  # a heart rate whose 8 bytes are found in a serialized state
+UNSOLVABLE_KE = 0.5  # 1/ml: accepted (within its bounds), and the right ventricle fails
 
 
 class Unzipped:
@@ -32,11 +48,11 @@ class Unzipped:
         self.folder = extract(str(fmu))
         self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
 
-    def slave(self, name: str) -> FMU2Slave:
+    def slave(self, name: str, callbacks: fmi2CallbackFunctions | None = None) -> FMU2Slave:
         slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.folder,
                           modelIdentifier=self.description.coSimulation.modelIdentifier,
                           instanceName=name)
-        slave.instantiate()
+        slave.instantiate(callbacks=callbacks)
         return slave
 
     def model(self) -> FMU2Model:
@@ -135,5 +151,75 @@ def test_a_deserialized_state_with_a_non_finite_value_is_refused(normal: Unzippe
     blob[at:at + 8] = struct.pack("<d", float(corruption))
     with pytest.raises(FMICallException):
         slave.deSerializeFMUstate(bytes(blob))
+    slave.terminate()
+    slave.freeInstance()
+
+
+class Messages:
+    """FMI callbacks whose logger keeps each message, formatted by fmpy's native proxy.
+
+    fmpy's proxy remembers one Python logger for the whole process, so `restore` hands it
+    back to fmpy's default callbacks when the test is done."""
+
+    def __init__(self) -> None:
+        self.texts: list[str] = []
+        libc = ctypes.CDLL(None)
+        libc.calloc.restype = ctypes.c_void_p
+        libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+        libc.free.argtypes = [ctypes.c_void_p]
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self.keep)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
+        addLoggerProxy(ctypes.byref(self.callbacks))
+
+    def keep(self, env: object, instance: bytes, status: int, category: bytes,
+             message: bytes) -> None:
+        self.texts.append(message.decode())
+
+    @staticmethod
+    def restore() -> None:
+        defaultCallbacks.logger = fmi2CallbackLoggerTYPE(printLogMessage)
+        addLoggerProxy(ctypes.byref(defaultCallbacks))
+
+
+@pytest.fixture
+def messages() -> Iterator[Messages]:
+    kept = Messages()
+    yield kept
+    kept.restore()
+
+
+def status_of(call: Callable[[], object]) -> int:
+    """The fmi2Status with which `call` failed (0 if it did not)."""
+    try:
+        call()
+    except FMICallException as exc:
+        return exc.status
+    return 0
+
+
+def test_a_discarded_step_leaves_the_step_failed_state_and_names_the_change(
+        normal: Unzipped, messages: Messages) -> None:
+    slave = initialized(normal.slave("failing", messages.callbacks))
+    slave.doStep(0.0, 1.0)
+    good = slave.getFMUstate()
+    pressure = [normal.vr["P_lv"]]
+    at_good = slave.getReal(pressure)
+    slave.setReal([normal.vr["RH.ventricle.kE"]], [UNSOLVABLE_KE])
+    assert status_of(lambda: slave.doStep(1.0, 1.0)) == fmi2Discard
+    assert "changed since the last good point: RH.ventricle.kE = 0.5" in messages.texts[-1]
+    failed_at = slave.getRealStatus(fmi2LastSuccessfulTime)
+    assert 1.0 <= failed_at < 2.0
+    assert slave.getBooleanStatus(fmi2Terminated)
+    assert np.isfinite(slave.getReal(pressure)).all()
+    assert status_of(lambda: slave.doStep(failed_at, 0.5)) == fmi2Error
+    assert status_of(lambda: slave.setReal([normal.vr["HR"]], [80.0])) == fmi2Error
+    assert "not allowed in the current state" in messages.texts[-1]
+    slave.setFMUstate(good)
+    assert slave.getReal(pressure) == at_good
+    assert not slave.getBooleanStatus(fmi2Terminated)
+    slave.doStep(1.0, 1.0)
+    slave.freeFMUstate(good)
     slave.terminate()
     slave.freeInstance()

@@ -35,10 +35,28 @@ int allowed(hm_instance *inst, const char *fn, int states) {
     return 0;
 }
 
+/* append "; parameters changed since the last good point: A = v, B = w" to inst->msg */
+static void name_changed(hm_instance *inst) {
+    size_t len = strlen(inst->msg);
+    const char *sep = "; parameters changed since the last good point:";
+    for (int k = 0; k < HM_NP && len + 1 < HM_MSG; k++) {
+        if (!inst->p_changed[k]) continue;
+        len += (size_t)snprintf(inst->msg + len, HM_MSG - len, "%s %s = %g", sep,
+                                HM_VR_NAMES[HM_VR_P + k], inst->d.p[k]);
+        sep = ",";
+    }
+}
+
 fmi2Status fail(hm_instance *inst, fmi2Status status) {
+    name_changed(inst);
     logmsg(inst, status, "logStatusError", "%s", inst->msg);
     if (status == fmi2Error) inst->fmi_state = S_ERROR;
+    else if (status == fmi2Discard && inst->fmi_state == S_STEP) inst->fmi_state = S_FAILED;
     return status;
+}
+
+void mark_good(hm_instance *inst) {
+    memset(inst->p_changed, 0, sizeof inst->p_changed);
 }
 
 static void set_defaults(hm_instance *inst) {
@@ -123,13 +141,14 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
     inst->restored = 0;
     inst->d.last_good_t = inst->d.t;
+    mark_good(inst);
     inst->fmi_state = inst->type == fmi2CoSimulation ? S_STEP : S_EVENT;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     hm_instance *inst = c;
-    if (!allowed(inst, "fmi2Terminate", S_INIT | S_RUNNING)) return fmi2Error;
+    if (!allowed(inst, "fmi2Terminate", S_INIT | S_RUNNING | S_FAILED)) return fmi2Error;
     inst->fmi_state = S_TERMINATED;
     return fmi2OK;
 }
@@ -138,6 +157,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     hm_instance *inst = c;
     if (!inst) return fmi2Error;
     set_defaults(inst);
+    mark_good(inst);
     inst->restored = 0;
     inst->fmi_state = S_INSTANTIATED;
     return fmi2OK;
@@ -257,7 +277,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         }
     for (size_t i = 0; i < n; i++) {
         fmi2ValueReference r = vr[i];
-        if (r < HM_VR_SOLVER) inst->d.p[r - HM_VR_P] = value[i];
+        if (r < HM_VR_SOLVER) {
+            if (inst->d.p[r - HM_VR_P] != value[i]) inst->p_changed[r - HM_VR_P] = 1;
+            inst->d.p[r - HM_VR_P] = value[i];
+        }
         else if (r == HM_VR_STEP_MIN) inst->d.step_min = value[i];
         else if (r == HM_VR_STEP_MAX) inst->d.step_max = value[i];
         else if (r == HM_VR_TOL) inst->d.tolerance = value[i];
@@ -348,7 +371,10 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     if (!allowed(inst, "fmi2SetFMUstate", S_ANY | S_ERROR)) return fmi2Error;
     if (!valid_state(inst, "fmi2SetFMUstate", s)) return fmi2Error;
     inst->d = s->d;
+    mark_good(inst);
     if (inst->fmi_state & (S_INSTANTIATED | S_INIT)) inst->restored = 1;
+    /* a restored state is a good point: a master can retry a discarded step from it */
+    if (inst->fmi_state == S_FAILED) inst->fmi_state = S_STEP;
     return fmi2OK;
 }
 

@@ -35,6 +35,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
     }
     if (hm_advance(inst, t + h) != HM_OK)  /* the state stays at fmi2LastSuccessfulTime */
         return fail(inst, fmi2Discard);
+    mark_good(inst);
     return fmi2OK;
 }
 
@@ -45,13 +46,20 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
     return fmi2Error;
 }
 
+#define S_STATUS (S_STEP | S_FAILED | S_TERMINATED)
+
+/* doStep is synchronous: there is never a pending step to report on */
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status *value) {
-    (void)c; (void)kind; *value = fmi2OK; return fmi2OK;
+    hm_instance *inst = c;
+    (void)kind; (void)value;
+    if (!allowed(inst, "fmi2GetStatus", S_STATUS)) return fmi2Error;
+    return fmi2Discard;
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value) {
     hm_instance *inst = c;
-    if (!inst || kind != fmi2LastSuccessfulTime) return fmi2Discard;
+    if (!allowed(inst, "fmi2GetRealStatus", S_STATUS)) return fmi2Error;
+    if (kind != fmi2LastSuccessfulTime || !value) return fmi2Discard;
     *value = inst->d.last_good_t;
     return fmi2OK;
 }
@@ -60,8 +68,14 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind, fmi2
     (void)c; (void)kind; (void)value; return fmi2Discard;
 }
 
+/* fmi2Terminated: after a discarded step the slave cannot go on from where it stopped (only
+ * from a restored FMU state), so it asks to terminate */
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value) {
-    (void)c; (void)kind; (void)value; return fmi2Discard;
+    hm_instance *inst = c;
+    if (!allowed(inst, "fmi2GetBooleanStatus", S_STATUS)) return fmi2Error;
+    if (kind != fmi2Terminated || !value) return fmi2Discard;
+    *value = inst->fmi_state == S_FAILED ? fmi2True : fmi2False;
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2String *value) {
@@ -81,6 +95,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     if (!allowed(inst, "fmi2NewDiscreteStates", S_EVENT)) return fmi2Error;
     inst->d.dirty = 1;
     if (hm_refresh(inst) != HM_OK) return fail(inst, fmi2Error);
+    mark_good(inst);
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;

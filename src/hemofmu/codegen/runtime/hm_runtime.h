@@ -54,6 +54,8 @@ typedef struct {
     hm_data d;
     int fmi_state;
     int restored;         /* an FMU state was set before initialization ended: keep it */
+    /* parameters set to a new value since the last good point, named when a step fails */
+    unsigned char p_changed[HM_ARR(HM_NP)];
     fmi2Type type;
     int logging_on;
     char name[128];
