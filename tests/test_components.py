@@ -72,6 +72,16 @@ def test_parameters_are_named_by_path() -> None:
     assert [spec.name for spec in scope.parameter_specs] == ["R"]
 
 
+def chamber_values(cls: type[Compliance], scope: Scope, params: dict[str, ca.SX], v0: float,
+                   compliance: float) -> list[tuple[ca.SX, float]]:
+    """V0 and C; for the atrium also a contraction that E_act = 0 makes ineffective."""
+    values = param_values(params, V0=v0, C=compliance)
+    if cls is Atrium:
+        values += [*param_values(params, E_act=0.0),
+                   (scope.signal_inputs["activation"].symbol, 0.7)]
+    return values
+
+
 @pytest.mark.parametrize("cls", [Compliance, Atrium])
 @pytest.mark.parametrize(("volume", "v0", "compliance"),
                          [(150.0, 100.0, 2.0), (30.0, 25.0, 19.23), (10.0, 50.0, 0.5)])
@@ -82,13 +92,25 @@ def test_compliance_pressure_and_volume_rate(cls: type[Compliance], volume: floa
     assert len(scope.residuals) == 1
     (V,) = (v.symbol for v in scope.states)
     pressure = (volume - v0) / compliance
-    base = [(V, volume), *param_values(params, V0=v0, C=compliance)]
+    base = [(V, volume), *chamber_values(cls, scope, params, v0, compliance)]
     at_solution = base + port_values(scope, port_p=pressure, port_q=0.0)
     assert evaluate(scope.residuals[0], at_solution) == pytest.approx(0.0, abs=1e-12)
     off = base + port_values(scope, port_p=pressure + 1.0, port_q=0.0)
     assert abs(evaluate(scope.residuals[0], off)[0]) == pytest.approx(1.0)
     flow = base + port_values(scope, port_p=pressure, port_q=7.5)
     assert evaluate(scope.derivatives[0], flow) == pytest.approx(7.5)
+
+
+@pytest.mark.parametrize(("activation", "e_act"), [(0.0, 0.08), (0.5, 0.08), (1.0, 0.3)])
+def test_contracting_atrium_stiffens_by_its_active_elastance(activation: float,
+                                                              e_act: float) -> None:
+    scope, params = build(Atrium)
+    (V,) = (v.symbol for v in scope.states)
+    pressure = (60.0 - 25.0) * (1.0 / 19.23 + e_act * activation)
+    values = [(V, 60.0), *param_values(params, V0=25.0, C=19.23, E_act=e_act),
+              (scope.signal_inputs["activation"].symbol, activation),
+              *port_values(scope, port_p=pressure, port_q=0.0)]
+    assert evaluate(scope.residuals[0], values) == pytest.approx(0.0, abs=1e-12)
 
 
 def test_compliance_start_volume_and_blood_accounting() -> None:
@@ -244,7 +266,8 @@ def test_ventricle_counts_its_volume_as_blood() -> None:
 def pacemaker_at(phase: float, heart_rate: float) -> dict[str, float]:
     scope, params = build(Pacemaker)
     values = [(scope.states[0].symbol, phase),
-              *param_values(params, HR=heart_rate, Tsys0=0.5, ksys=0.075)]
+              *param_values(params, HR=heart_rate, Tsys0=0.5, ksys=0.075, AV_delay=0.16,
+                            Tas=0.12)]
     out = {name: evaluate(expr, values)[0] for name, expr in scope.signal_outputs.items()}
     out["rate"] = evaluate(scope.derivatives[0], values)[0]
     return out
@@ -271,3 +294,16 @@ def test_pacemaker_systole_and_diastole_at_75_bpm() -> None:
     assert diastole["activation"] == 0.0
     late_systole = pacemaker_at((t_sys - 1e-6) / 0.8, 75.0)
     assert 0.0 < late_systole["activation"] < 1e-9
+
+
+@pytest.mark.parametrize("heart_rate", [75.0, 120.0])
+def test_the_atria_contract_the_av_delay_before_the_ventricles(heart_rate: float) -> None:
+    period = 60.0 / heart_rate
+    onset = 1.0 - 0.16 / period  # phase at which the atria start, 0.16 s before the beat ends
+    peak = pacemaker_at(3.0 + onset + 0.06 / period, heart_rate)
+    assert peak["atrial_activation"] == pytest.approx(1.0)
+    assert peak["activation"] == 0.0
+    assert pacemaker_at(3.0 + onset - 1e-6, heart_rate)["atrial_activation"] == 0.0
+    over = pacemaker_at(3.0 + onset + 0.12 / period + 1e-6, heart_rate)
+    assert over["atrial_activation"] == 0.0
+    assert pacemaker_at(4.0 + 0.01 / period, heart_rate)["atrial_activation"] == 0.0

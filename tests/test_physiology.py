@@ -11,7 +11,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hemofmu.runner import Run
+from hemofmu.runner import Run, run_scenario
 
 SCENARIOS = ("normal", "lhf", "rhf")
 VALVES = {"Q_mi": "LH.mitral_valve.open", "Q_ao": "LH.aortic_valve.open",
@@ -55,6 +55,28 @@ def test_normal_hemodynamics(normal_run: Run) -> None:
     assert 15.0 <= s["pa_systolic_mmhg"] <= 32.0
     assert 4.0 <= s["pa_diastolic_mmhg"] <= 16.0
     assert 0.50 <= s["lv_ejection_fraction"] <= 0.70
+
+
+def last_beat_filling(run: Run, during_atrial_systole: bool) -> float:
+    """Mitral inflow over the last whole beat (ml), or only while the atria contract."""
+    result = run.result
+    start, end = result.beat_starts[-2:]
+    beat = (result.t >= start) & (result.t <= end)
+    flow = result["Q_mi"][beat]
+    if during_atrial_systole:
+        flow = np.where(result["pacemaker.atrial_activation"][beat] > 0.0, flow, 0.0)
+    return float(np.trapezoid(flow, result.t[beat]))
+
+
+def test_the_atrial_kick_adds_a_fifth_of_lv_filling(normal_run: Run) -> None:
+    atrial = run_scenario("normal_atrial", show_progress=False)
+    assert atrial.summary["periodic_steady_state"] is True
+    passive, active = (last_beat_filling(r, False) for r in (normal_run, atrial))
+    assert 0.15 <= (active - passive) / active <= 0.25
+    assert 0.25 <= last_beat_filling(atrial, True) / active <= 0.40  # the A wave
+    assert last_beat_filling(normal_run, True) / passive < 0.25
+    assert atrial.summary["la_mean_mmhg"] == pytest.approx(normal_run.summary["la_mean_mmhg"],
+                                                           abs=0.5)
 
 
 def test_left_heart_failure(lhf_run: Run, normal_run: Run) -> None:

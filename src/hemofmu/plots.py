@@ -89,3 +89,24 @@ def plot_pump(result: Result, path: Path, title: str, seconds: float = 3.0) -> N
     axes[2].set_xlabel("time in window, s")
     axes[0].set_title(title)
     finish(fig, axes, path)
+
+
+def plot_atrial_kick(results: dict[str, Result], path: Path) -> None:
+    """Left atrial pressure (mmHg), mitral flow (ml/s) and LV volume (ml) over the last beat,
+    one line per run; the atrial contraction shaded."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    for label, result in results.items():
+        t, mask = _last(result, 1)
+        for ax, name in zip(axes, ("P_la", "Q_mi", "V_lv"), strict=True):
+            ax.plot(t, result[name][mask], label=f"{name} {label}")
+        contracting = result["pacemaker.atrial_activation"][mask] > 0.0
+        if contracting.any():
+            for ax in axes:
+                ax.axvspan(t[contracting][0], t[contracting][-1], color="tab:orange",
+                           alpha=0.12)
+    axes[0].set_ylabel("left atrium, mmHg")
+    axes[1].set_ylabel("mitral flow, ml/s")
+    axes[2].set_ylabel("LV volume, ml")
+    axes[2].set_xlabel("time in the last beat, s (shaded: atrial systole)")
+    axes[0].set_title("The atrial kick: passive and contracting atria")
+    finish(fig, axes, path, "best")

@@ -7,7 +7,7 @@ from pathlib import Path
 from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
 from hemofmu.fig5 import fig5
 from hemofmu.outputs import write_outputs
-from hemofmu.plots import plot_fig2, plot_pump, plot_pv_loops
+from hemofmu.plots import plot_atrial_kick, plot_fig2, plot_pump, plot_pv_loops
 from hemofmu.runner import Run, run_scenario, write_run
 from hemofmu.scenarios import scenario_names
 from hemofmu.vad_fit import fit_and_validate, plot_fit
@@ -77,6 +77,12 @@ def build_report(out: Path) -> Path:
         fig5_markdown(fig5_table), "",
         "![Fig. 5: capillary-to-vein flow](fig5_coronary.png)", "",
         "![PV loops](pv_loops.png)", "",
+        "## Atrial contraction", "",
+        "`normal_atrial` is `normal` with contracting atria (Atrium E_act: 0.08 mmHg/ml left, "
+        "0.05 right; onset AV_delay = 0.16 s before the ventricles, 0.12 s long). The model "
+        "was tuned with passive atria, so the kick raises the output as well as the filling "
+        "(table above).", "",
+        "![Atrial kick](atrial_kick.png)", "",
         "## Assist device", "",
         "POLVAD (method 2) in `lvad`: pump waveforms like the paper's Fig. 8, and the LV "
         "unloaded (PV loop of `lhf` and `lvad`).", "",
@@ -107,6 +113,8 @@ def build_report(out: Path) -> Path:
         "pv_unloading.png": lambda p: plot_pv_loops(
             {n: runs[n].result for n in ("lhf", "lvad", "lvad_counter") if n in runs}, p),
         "vad_fit.png": lambda p: plot_fit(fit, p),
+        "atrial_kick.png": lambda p: plot_atrial_kick(
+            {n: runs[n].result for n in ("normal", "normal_atrial")}, p),
         "pump_control.png": lambda p: plot_pump_control(control, p),
         "report.md": lambda p: p.write_text(text),
     })

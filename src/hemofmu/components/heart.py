@@ -17,20 +17,29 @@ class Pacemaker(Component):
         e = sin^2(pi t_c / T_sys) for t_c < T_sys, else 0;  T_sys = T_sys0 - k_sys / T.
     e and its slope are continuous at the beat boundary and at T_sys.
 
-    | parameter | unit  | meaning                         |
-    |-----------|-------|---------------------------------|
-    | HR        | 1/min | heart rate                      |
-    | Tsys0     | s     | systole duration at HR -> 0     |
-    | ksys      | s^2   | shortening of systole with rate |
+    The atria contract AV_delay before the ventricles (the PR interval): at the atrial beat
+    time t_a = (phi_a - floor(phi_a)) T with phi_a = phi + AV_delay / T,
+        e_a = sin^2(pi t_a / T_as) for t_a < T_as, else 0.
 
-    Signal outputs: `activation` (1), `phase` (beats), `beat_time` (s).
-    Reference: Ursino 1998, Am J Physiol 275:H1733.
+    | parameter | unit  | meaning                               |
+    |-----------|-------|---------------------------------------|
+    | HR        | 1/min | heart rate                            |
+    | Tsys0     | s     | systole duration at HR -> 0           |
+    | ksys      | s^2   | shortening of systole with rate       |
+    | AV_delay  | s     | atrial onset before ventricular onset |
+    | Tas       | s     | atrial systole duration T_as          |
+
+    Signal outputs: `activation` (1), `atrial_activation` (1), `phase` (beats),
+    `beat_time` (s). Reference: Ursino 1998, Am J Physiol 275:H1733 (the atrial timing is
+    this project's addition: AV_delay is the PR interval).
     """
 
     parameters = (
         ParameterSpec("HR", "1/min", "heart rate", maximum=300.0),
         ParameterSpec("Tsys0", "s", "systole duration at zero rate"),
         ParameterSpec("ksys", "s^2", "systole shortening with rate", positive=False),
+        ParameterSpec("AV_delay", "s", "atrial onset before ventricular onset", maximum=0.4),
+        ParameterSpec("Tas", "s", "atrial systole duration", maximum=0.4),
     )
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
@@ -43,7 +52,15 @@ class Pacemaker(Component):
         c.constraint(period - t_sys, "systole T_sys = Tsys0 - ksys/T must be shorter than the "
                                      "beat T = 60/HR")
         activation = ca.if_else(beat_time < t_sys, ca.sin(ca.pi * beat_time / t_sys) ** 2, 0.0)
+        c.constraint(period - p["Tas"], "atrial systole Tas must be shorter than the beat "
+                                        "T = 60/HR")
+        atrial_phase = phase + p["AV_delay"] / period
+        atrial_time = (atrial_phase - ca.floor(atrial_phase)) * period
+        atrial = ca.if_else(atrial_time < p["Tas"], ca.sin(ca.pi * atrial_time / p["Tas"]) ** 2,
+                            0.0)
         c.signal_out("activation", activation)
+        c.signal_out("atrial_activation", atrial)
+        c.output("atrial_activation", atrial, "1")
         c.signal_out("phase", phase)
         c.signal_out("beat_time", beat_time)
         c.output("activation", activation, "1")

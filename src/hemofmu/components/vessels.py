@@ -33,22 +33,48 @@ class Compliance(Component):
     )
     options: ClassVar[dict[str, float]] = {"start_pressure": 10.0}
 
+    def elastance(self, c: Scope, p: dict[str, ca.SX]) -> ca.SX:
+        """The chamber's elastance p / (V - V0) (mmHg/ml): 1 / C."""
+        return 1.0 / p["C"]
+
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         port = c.port("port")
         start = p["V0"] + p["C"] * c.options["start_pressure"]
         volume = c.state("V", "ml", start, "blood volume")
         c.der(volume, port.q)
-        c.residual(port.p - (volume - p["V0"]) / p["C"])
+        c.residual(port.p - (volume - p["V0"]) * self.elastance(c, p))
         c.output("p", port.p, "mmHg")
         c.holds_blood(volume, fill_weight=p["C"])
 
 
 class Atrium(Compliance):
-    """A passive atrium: a compliance with unstressed volume (no atrial contraction).
+    """An atrium: the compliance of `Compliance`, stiffened while the atrium contracts.
 
-    Same equations and parameters as `Compliance`; kept as its own class so the netlist
-    says what the chamber is. Reference: Ursino 1998 (C_la = 19.23, C_ra = 31.25 ml/mmHg).
+        p = (V - V0) (1 / C + E_act e_a(t)),   dV/dt = q
+
+    e_a is the atrial activation (signal input `activation`, from the pacemaker). With
+    E_act = 0 the atrium is passive, as in Ursino 1998 (C_la = 19.23, C_ra = 31.25 ml/mmHg);
+    E_act > 0 adds the atrial kick to late ventricular filling.
+
+    | parameter | unit    | meaning                              |
+    |-----------|---------|--------------------------------------|
+    | C         | ml/mmHg | compliance of the relaxed atrium     |
+    | V0        | ml      | unstressed volume                    |
+    | E_act     | mmHg/ml | elastance added at full contraction  |
+
+    Reference: Ursino 1998 (passive); the active term is this project's addition, in the
+    time-varying-elastance form the ventricles use.
     """
+
+    parameters = (
+        *Compliance.parameters,
+        ParameterSpec("E_act", "mmHg/ml", "elastance added at full atrial contraction",
+                      positive=False, minimum=0.0, maximum=2.0),
+    )
+
+    def elastance(self, c: Scope, p: dict[str, ca.SX]) -> ca.SX:
+        """1 / C + E_act e_a(t) (mmHg/ml), e_a the signal input `activation`."""
+        return 1.0 / p["C"] + p["E_act"] * c.signal_in("activation", "1")
 
 
 class PressureSource(Component):
