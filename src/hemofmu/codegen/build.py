@@ -46,13 +46,12 @@ class FmuSpec:
 
 def kernel_sizes(functions: list[ca.Function]) -> dict[str, int]:
     """Array sizes for hm_model.h, including the CasADi work-array maxima."""
-    dae = functions[0]  # hm_start(p) -> x0, z0
-    nx, nz = dae.size1_out(0), dae.size1_out(1)
-    dims = {f.name(): f for f in functions}
-    output = dims["hm_output"]
+    by_name = {f.name(): f for f in functions}
+    start, output = by_name["hm_start"], by_name["hm_output"]
     return {
-        "nx": nx, "nz": nz, "nu": output.size1_in(3), "np": output.size1_in(4),
-        "nm": output.size1_in(5), "nd": output.size1_in(6), "ny": output.size1_out(0),
+        "nx": start.size1_out("x0"), "nz": start.size1_out("z0"),
+        "nu": output.size1_in("u"), "np": output.size1_in("p"), "nm": output.size1_in("m"),
+        "nd": output.size1_in("d"), "ny": output.size1_out("y"),
         "nstage": len(RADAU_C),
         "sz_arg": max(f.sz_arg() for f in functions), "sz_res": max(f.sz_res() for f in functions),
         "sz_iw": max(f.sz_iw() for f in functions), "sz_w": max(f.sz_w() for f in functions),
