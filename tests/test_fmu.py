@@ -13,15 +13,15 @@ from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.validation import validate_fmu
 
 from hemofmu.codegen.build import build_fmu, scenario_spec
-from hemofmu.fmu_simulate import FmuRunner, result_from_fmpy
+from hemofmu.fmu_simulate import HEART_PHASE, FmuRunner, result_from_fmpy
 from hemofmu.fmu_simulate import simulate_fmu as run_fmu
 from hemofmu.indices import summarize
 from hemofmu.model import load_model
-from hemofmu.runloop import PHASE_STATE
 from hemofmu.simulate import Experiment, simulate
 
 SCENARIOS = ("normal", "lhf", "rhf")
 DURATION = 8.0
+GROUPS = ("heart", "coronary")  # the index groups of the three scenarios' netlist
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,8 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 @pytest.fixture(scope="module")
 def references() -> dict[str, dict]:
     return {name: summarize(simulate(load_model(name),
-                                     Experiment(duration=DURATION, until_periodic=False)))
+                                     Experiment(duration=DURATION, until_periodic=False)),
+                            GROUPS)
             for name in SCENARIOS}
 
 
@@ -83,7 +84,7 @@ def test_cosimulation_matches_reference_within_one_percent(
         name: str, fmus: dict[str, Path], references: dict[str, dict]) -> None:
     result = run_fmu(load_model(name), fmus[name],
                      Experiment(duration=DURATION, until_periodic=False))
-    differences = compared(summarize(result), references[name])
+    differences = compared(summarize(result, GROUPS), references[name])
     assert max(differences.values()) < 0.01, differences
 
 
@@ -92,10 +93,11 @@ def test_model_exchange_with_fmpy_cvode_matches_reference(
         name: str, fmus: dict[str, Path], references: dict[str, dict]) -> None:
     dae = load_model(name).dae
     outputs = ["P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_ap", "Q_ao", "Q_pu",
-               "V_total", PHASE_STATE]
+               "V_total", HEART_PHASE]
     samples = simulate_fmu(str(fmus[name]), fmi_type="ModelExchange", stop_time=DURATION,
                            output_interval=2e-3, output=outputs, relative_tolerance=1e-8)
-    differences = compared(summarize(result_from_fmpy(samples, dae.units)), references[name])
+    differences = compared(summarize(result_from_fmpy(samples, dae.units), ("heart",)),
+                           references[name])
     assert max(differences.values()) < 0.01, differences
 
 

@@ -5,15 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hemofmu.errors import InputError
 from hemofmu.indices import (
+    BEAT_INDICES,
     beat_max,
     beat_mean,
     beat_min,
+    check_index_groups,
     ejection_fraction,
     flow_l_min,
     stroke_volume,
     summarize,
 )
+from hemofmu.model import load_model
 from hemofmu.result import Result
 
 PERIOD = 0.8
@@ -52,7 +56,7 @@ def test_beat_mean_on_an_uneven_grid() -> None:
 
 
 def test_summary_of_synthetic_beats() -> None:
-    s = summarize(synthetic())
+    s = summarize(synthetic(), ("heart",))
     assert s["heart_rate_bpm"] == pytest.approx(75.0)
     assert s["beats_simulated"] == 6
     assert s["beats_averaged"] == 5
@@ -76,7 +80,7 @@ def test_summary_averages_only_the_last_beats() -> None:
     result = synthetic()
     first_beat = result.t < PERIOD
     result.signals["P_as"] = np.where(first_beat, 500.0, result["P_as"])
-    assert summarize(result)["aortic_systolic_mmhg"] == pytest.approx(115.0, abs=1e-3)
+    assert summarize(result, ("heart",))["aortic_systolic_mmhg"] == pytest.approx(115.0, abs=1e-3)
 
 
 def test_summary_averages_whole_pump_periods() -> None:
@@ -84,21 +88,37 @@ def test_summary_averages_whole_pump_periods() -> None:
     result.common_period_beats = 3  # e.g. a 50 bpm pump against a 75 bpm heart
     phase = result.t / (1.5 * PERIOD)  # the pump's phase (beats)
     pulse = np.sin(2 * np.pi * phase)
-    result.signals.update(phi_vad=phase, Q_out=np.where(pulse > 0, 100.0 * pulse, 0.0))
-    summary = summarize(result)
+    flags = np.zeros_like(phase)
+    result.signals.update(phi_vad=phase, Q_out=np.where(pulse > 0, 100.0 * pulse, 0.0),
+                          fill_vad=flags, full_fill_vad=flags, full_empty_vad=flags)
+    summary = summarize(result, ("heart", "pump"))
     assert summary["beats_averaged"] == 6
     assert summary["vad_stroke_volume_ml"] == pytest.approx(100.0 * 1.5 * PERIOD / np.pi,
                                                             rel=1e-4)
 
 
-def test_summary_skips_indices_whose_signal_is_missing() -> None:
+def test_summary_has_exactly_the_indices_of_its_groups() -> None:
+    summary = summarize(synthetic(), ("heart",))
+    heart = {key for key, (group, _, _) in BEAT_INDICES.items() if group == "heart"}
+    assert heart <= set(summary)
+    assert "coronary_flow_ml_min" not in summary
+
+
+def test_a_signal_missing_for_a_declared_group_is_an_error() -> None:
     result = synthetic()
     del result.signals["V_rv"]
-    summary = summarize(result)
-    assert "rv_ejection_fraction" not in summary
-    assert "lv_ejection_fraction" in summary
+    with pytest.raises(ValueError, match="heart: needs the signal 'V_rv'"):
+        summarize(result, ("heart",))
 
 
-def test_missing_signal_is_a_clear_key_error() -> None:
-    with pytest.raises(KeyError, match="no signal 'P_xx'"):
-        synthetic()["P_xx"]
+def test_a_netlist_whose_group_lacks_a_symbol_is_refused(models_copy, edit) -> None:
+    edit(models_copy / "circulation.toml", 'Q_cv = "CC.Q_capillary_to_vein"\n', "")
+    with pytest.raises(InputError, match="coronary: needs the signal 'Q_cv'"):
+        check_index_groups(load_model("normal", models_copy))
+
+
+def test_an_unknown_index_group_is_refused(models_copy, edit) -> None:
+    edit(models_copy / "circulation.toml", 'indices = ["heart", "coronary"]',
+         'indices = ["heart", "coronary", "kidney"]')
+    with pytest.raises(InputError, match="kidney: unknown index group"):
+        check_index_groups(load_model("normal", models_copy))

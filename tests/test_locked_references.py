@@ -22,6 +22,7 @@ from hemofmu.scenarios import scenario_names
 ROOT = Path(__file__).parents[1]
 LOCKED = load_locked(ROOT / "tests" / "reference")
 CLOSED_LOOP = ("normal", "lhf", "rhf", "cso")  # session fixtures; the others are `assisted`
+KERNEL_ONLY = ("normal_atrial",)  # kernel session fixtures without a reference fixture
 
 
 def test_every_scenario_is_locked() -> None:
@@ -31,7 +32,8 @@ def test_every_scenario_is_locked() -> None:
 @pytest.mark.parametrize("name", sorted(LOCKED))
 def test_kernel_reproduces_the_locked_summary(name: str, request: pytest.FixtureRequest,
                                               assisted: dict[str, Run]) -> None:
-    run = request.getfixturevalue(f"{name}_run") if name in CLOSED_LOOP else assisted[name]
+    run = (request.getfixturevalue(f"{name}_run") if name in CLOSED_LOOP + KERNEL_ONLY
+           else assisted[name])
     assert mismatches(run.summary, LOCKED[name]) == []
 
 

@@ -11,7 +11,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hemofmu.runner import Run, run_scenario
+from hemofmu.runner import Run
 
 SCENARIOS = ("normal", "lhf", "rhf")
 VALVES = {"Q_mi": "LH.mitral_valve.open", "Q_ao": "LH.aortic_valve.open",
@@ -64,12 +64,13 @@ def last_beat_filling(run: Run, during_atrial_systole: bool) -> float:
     beat = (result.t >= start) & (result.t <= end)
     flow = result["Q_mi"][beat]
     if during_atrial_systole:
-        flow = np.where(result["pacemaker.atrial_activation"][beat] > 0.0, flow, 0.0)
+        flow = np.where(result["e_atrial"][beat] > 0.0, flow, 0.0)
     return float(np.trapezoid(flow, result.t[beat]))
 
 
-def test_the_atrial_kick_adds_a_fifth_of_lv_filling(normal_run: Run) -> None:
-    atrial = run_scenario("normal_atrial", show_progress=False)
+def test_the_atrial_kick_adds_a_fifth_of_lv_filling(normal_run: Run,
+                                                    normal_atrial_run: Run) -> None:
+    atrial = normal_atrial_run
     assert atrial.summary["periodic_steady_state"] is True
     passive, active = (last_beat_filling(r, False) for r in (normal_run, atrial))
     assert 0.15 <= (active - passive) / active <= 0.25

@@ -80,4 +80,4 @@ def test_parameter_event_changes_the_heart_rate(normal: Model) -> None:
 def test_summary_needs_a_complete_beat(normal: Model) -> None:
     result = simulate(normal, Experiment(duration=0.5, until_periodic=False))
     with pytest.raises(ValueError, match="no complete beat"):
-        summarize(result)
+        summarize(result, normal.dae.index_groups)

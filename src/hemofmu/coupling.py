@@ -12,16 +12,16 @@ from pathlib import Path
 
 import numpy as np
 
-from hemofmu.fmu_simulate import FmuRunner, beats_from_phase
+from hemofmu.fmu_simulate import HEART_PHASE, FmuRunner, beats_from_phase
 from hemofmu.indices import summarize
 from hemofmu.result import Result
-from hemofmu.runloop import PHASE_STATE
 
 PUMP_SIGNALS = ("Q_in", "Q_out", "V_vad", "phi_vad", "fill_vad", "full_fill_vad",
                 "full_empty_vad", "P_pn")
 CIRCULATION_SIGNALS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_ap", "Q_ao",
-                       "Q_pu", "Q_art", "P_ven", "P_lcx", "P_lad", "Q_mi", "V_total",
-                       "CC.Q_capillary_to_vein", "SAC.arterial_line.q", PHASE_STATE)
+                       "Q_pu", "Q_art", "P_ven", "P_lcx", "P_lad", "Q_mi", "V_total", "Q_cv",
+                       "Q_sa", HEART_PHASE)
+INDEX_GROUPS = ("heart", "coronary", "pump")  # what the recorded signals support
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ def to_result(times: list[float], rows: list[np.ndarray], names: tuple[str, ...]
     data = np.array(rows)
     signals = {name: data[:, k] for k, name in enumerate(names)}
     t = np.array(times)
-    return Result(t, signals, {}, beats_from_phase(t, signals[PHASE_STATE]), False,
+    return Result(t, signals, {}, beats_from_phase(t, signals[HEART_PHASE]), False,
                   float("nan"), 0, [], common_period)
 
 
@@ -90,12 +90,12 @@ def compare(fmus: Fmus, duration: float, steps: tuple[float, ...],
             common_period: int) -> dict[str, dict]:
     """Indices of coupled runs at each communication step against the monolithic FMU."""
     reference = run_monolithic(fmus, duration, 1e-3, common_period)
-    ref_summary = summarize(reference)
+    ref_summary = summarize(reference, INDEX_GROUPS)
     report: dict[str, dict] = {"monolithic": {k: ref_summary[k] for k in COMPARED}}
     window = reference.t >= duration - 12.0
     for step in steps:
         coupled = run_coupled(fmus, duration, step, common_period)
-        summary = summarize(coupled)
+        summary = summarize(coupled, INDEX_GROUPS)
         p_as = np.interp(reference.t[window], coupled.t, coupled["P_as"])
         report[f"coupled_{step * 1000:g}ms"] = {
             **{k: summary[k] for k in COMPARED},

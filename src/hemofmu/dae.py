@@ -22,7 +22,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from hemofmu.components.base import ParameterSpec
+from hemofmu.components.base import HEART_RHYTHM, RHYTHMS, ParameterSpec
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,8 @@ class Dae:
     d_names: tuple[str, ...] = ()
     d_start: tuple[float, ...] = ()
     x_periodic: tuple[bool, ...] = ()
+    x_roles: tuple[str, ...] = ()  # per state: "" or a role (components.base.RHYTHMS)
+    index_groups: tuple[str, ...] = ()  # the netlist's summary index groups (hemofmu.indices)
 
     @property
     def inputs(self) -> list[ca.SX]:
@@ -103,7 +105,17 @@ class Dae:
     @cached_property
     def phase_names(self) -> tuple[str, ...]:
         """The rhythm states (beats): the heart's phase and asynchronous pumps' phases."""
-        return tuple(name for name in self.x_names if name.endswith(".phase"))
+        return tuple(name for name, role in zip(self.x_names, self.x_roles, strict=True)
+                     if role in RHYTHMS)
+
+    @cached_property
+    def heart_phase(self) -> str | None:
+        """The state that counts heart beats (role HEART_RHYTHM), None without a heart."""
+        hearts = [name for name, role in zip(self.x_names, self.x_roles, strict=True)
+                  if role == HEART_RHYTHM]
+        if len(hearts) > 1:
+            raise ValueError(f"more than one heart rhythm: {', '.join(hearts)}")
+        return hearts[0] if hearts else None
 
     @cached_property
     def f_phase_rates(self) -> ca.Function:

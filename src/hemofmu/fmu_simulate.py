@@ -22,8 +22,10 @@ from hemofmu.dae import Dae
 from hemofmu.model import Model
 from hemofmu.periodic import whole_beat_starts
 from hemofmu.result import Result
-from hemofmu.runloop import PHASE_STATE, run_loop
+from hemofmu.runloop import run_loop
 from hemofmu.simulate import Experiment
+
+HEART_PHASE = "phi_heart"  # the netlist symbol of the heart's beat clock (beats), an output
 
 
 class FmuRunner:
@@ -134,12 +136,12 @@ def beats_from_phase(t: np.ndarray, phase: np.ndarray) -> list[float]:
 
 
 def result_from_fmpy(samples: np.ndarray, dae_units: dict[str, str]) -> Result:
-    """A Result from fmpy.simulate_fmu's structured array (needs `pacemaker.phase` recorded)."""
+    """A Result from fmpy.simulate_fmu's structured array (needs HEART_PHASE recorded)."""
     names = [n for n in samples.dtype.names if n != "time"]
     t = np.asarray(samples["time"], dtype=float)
     keep = np.concatenate([[True], np.diff(t) > 0])  # drop the duplicate samples at events
     signals = {n: np.asarray(samples[n], dtype=float)[keep] for n in names}
     t = t[keep]
-    beats = beats_from_phase(t, signals[PHASE_STATE])
+    beats = beats_from_phase(t, signals[HEART_PHASE])
     return Result(t, signals, {n: dae_units.get(n, "") for n in names}, beats, False,
                   float("nan"))

@@ -11,7 +11,7 @@ from hemofmu.errors import InputError
 from hemofmu.parameters import read_toml
 
 NETLIST_KEYS = {"description", "components", "blocks", "connections", "signals", "outputs",
-                "aliases", "inputs"}
+                "aliases", "inputs", "indices"}
 BLOCK_KEYS = {"description", "components", "connections", "ports", "signals"}
 
 
@@ -35,6 +35,7 @@ class Netlist:
     outputs: dict[str, str]
     aliases: dict[str, str]
     inputs: dict[str, tuple[str, float]]
+    indices: tuple[str, ...] = ()  # the summary's index groups (hemofmu.indices) it supports
 
 
 def _instance(source: str, path: str, raw: object) -> Instance:
@@ -95,6 +96,13 @@ def _inputs(source: str, raw: object) -> dict[str, tuple[str, float]]:
             raise InputError(source, f"inputs.{name}.start", f"must be a number, got {start!r}")
         inputs[name] = (entry["signal"], float(start))
     return inputs
+
+
+def _index_groups(source: str, raw: object) -> tuple[str, ...]:
+    """`indices = ["heart", ...]`: the index groups, each once, in order of appearance."""
+    if not isinstance(raw, list) or not all(isinstance(g, str) for g in raw):
+        raise InputError(source, "indices", "expected a list of index group names")
+    return tuple(dict.fromkeys(raw))
 
 
 def _merge(base: dict, child: dict) -> dict:
@@ -172,4 +180,5 @@ def load_netlist(path: Path) -> Netlist:
         outputs=dict(data.get("outputs", {})),
         aliases=dict(data.get("aliases", {})),
         inputs=_inputs(source, data.get("inputs", {})),
+        indices=_index_groups(source, data.get("indices", [])),
     )

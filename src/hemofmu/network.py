@@ -254,4 +254,6 @@ def flatten(netlist: Netlist) -> Dae:
         d_names=tuple(v.name for v in latches),
         d_start=tuple(float(v.start) for v in latches),
         x_periodic=tuple(v.periodic for v in states),
+        x_roles=tuple(v.role for v in states),
+        index_groups=netlist.indices,
     )

@@ -15,7 +15,6 @@ import numpy as np
 
 from hemofmu.dae import Dae
 
-PHASE_STATE = "pacemaker.phase"  # the heart's rhythm; other `*.phase` states are pumps'
 MAX_COMMON_BEATS = 40
 
 
@@ -38,7 +37,7 @@ def common_period_beats(dae: Dae, p: np.ndarray) -> int | None:
     (the run is then quasi-periodic and cannot reach an exact periodic steady state).
     """
     rates = {name: Fraction(round(rate * 6000), 6000) for name, rate in phase_rates(dae, p).items()}
-    heart = rates.pop(PHASE_STATE)
+    heart = rates.pop(dae.heart_phase)
     beats = 1
     for rate in rates.values():
         ratio = rate / heart  # pump beats per heart beat

@@ -99,7 +99,7 @@ def plot_atrial_kick(results: dict[str, Result], path: Path) -> None:
         t, mask = _last(result, 1)
         for ax, name in zip(axes, ("P_la", "Q_mi", "V_lv"), strict=True):
             ax.plot(t, result[name][mask], label=f"{name} {label}")
-        contracting = result["pacemaker.atrial_activation"][mask] > 0.0
+        contracting = result["e_atrial"][mask] > 0.0
         if contracting.any():
             for ax in axes:
                 ax.axvspan(t[contracting][0], t[contracting][-1], color="tab:orange",

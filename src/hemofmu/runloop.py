@@ -17,7 +17,6 @@ import numpy as np
 from hemofmu.dae import Dae
 from hemofmu.periodic import (
     MAX_COMMON_BEATS,
-    PHASE_STATE,
     PeriodicMonitor,
     common_period_beats,
     moving_states,
@@ -25,7 +24,7 @@ from hemofmu.periodic import (
 )
 from hemofmu.scenarios import Event
 
-__all__ = ["PHASE_STATE", "LoopOutcome", "Stepper", "next_beat_end", "run_loop"]
+__all__ = ["LoopOutcome", "Stepper", "next_beat_end", "run_loop"]
 OPEN_LOOP_STRETCH = 1.0  # s: longest stretch between checks (the stretch of a unit without a heart)
 
 
@@ -59,10 +58,11 @@ class LoopOutcome:
 
 def next_beat_end(dae: Dae, t: float, x: np.ndarray, p: np.ndarray) -> float:
     """Time (s) at which the cardiac phase reaches its next whole beat (inf without a heart)."""
-    if PHASE_STATE not in dae.x_names:
+    heart = dae.heart_phase
+    if heart is None:
         return math.inf
-    phase = x[dae.index("x", PHASE_STATE)]
-    return t + (np.floor(phase + 1e-9) + 1.0 - phase) / phase_rates(dae, p)[PHASE_STATE]
+    phase = x[dae.index("x", heart)]
+    return t + (np.floor(phase + 1e-9) + 1.0 - phase) / phase_rates(dae, p)[heart]
 
 
 def run_loop(dae: Dae, parameters: np.ndarray, stepper: Stepper, duration: float,
@@ -73,7 +73,7 @@ def run_loop(dae: Dae, parameters: np.ndarray, stepper: Stepper, duration: float
     `monitor_settings` is (periodic tolerance, minimum beats).
     """
     p = parameters.copy()
-    has_heart = PHASE_STATE in dae.x_names
+    has_heart = dae.heart_phase is not None
     moving = moving_states(dae)
     pending = sorted(events, key=lambda e: e.time)
     monitor = PeriodicMonitor(common_period_beats(dae, p) if has_heart else None,

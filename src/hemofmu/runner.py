@@ -11,7 +11,7 @@ from hemofmu.errors import InputError
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.fmu.settings import parse_settings
 from hemofmu.fmu_simulate import simulate_fmu
-from hemofmu.indices import summarize
+from hemofmu.indices import check_index_groups, summarize
 from hemofmu.model import Model, load_model
 from hemofmu.outputs import json_writer, timeseries_columns, write_outputs
 from hemofmu.plots import plot_pump, plot_pv_loops, plot_waveforms
@@ -59,9 +59,10 @@ def run_scenario(name: str, duration: float | None = None, show_progress: bool =
         raise InputError("--set", next(iter(solver_settings)), "solver settings are the "
                          "kernel's; the reference solver has none")
     model = model.with_values(changes)
+    check_index_groups(model)
     if steady == "shooting":
         result, facts = shooting_run(model)
-        return Run(model, result, {**summarize(result), **facts})
+        return Run(model, result, {**summarize(result, model.dae.index_groups), **facts})
     total = duration if duration is not None else model.scenario.duration
     experiment = Experiment(duration=total, until_periodic=duration is None)
     with tqdm(total=round(total, 1), unit="s", desc=name, leave=False,
@@ -74,7 +75,7 @@ def run_scenario(name: str, duration: float | None = None, show_progress: bool =
                                   solver_settings)
         else:
             result = simulate(model, experiment, progress)
-    return Run(model, result, summarize(result))
+    return Run(model, result, summarize(result, model.dae.index_groups))
 
 
 def write_run(folder: Path, run: Run) -> list[Path]:

@@ -16,6 +16,10 @@ from typing import ClassVar
 
 import casadi as ca
 
+HEART_RHYTHM = "heart_rhythm"  # role of the heart's phase (beats): beats are counted by it
+PUMP_RHYTHM = "pump_rhythm"  # role of an asynchronous pump's phase (beats)
+RHYTHMS = (HEART_RHYTHM, PUMP_RHYTHM)
+
 
 @dataclass(frozen=True)
 class ParameterSpec:
@@ -50,6 +54,7 @@ class Variable:
     start: ca.SX | float = 0.0
     is_port: bool = False
     periodic: bool = True  # False for states that only accumulate (phases, volume counters)
+    role: str = ""  # a state's job the generic code looks for: HEART_RHYTHM or PUMP_RHYTHM
 
 
 @dataclass
@@ -113,15 +118,20 @@ class Scope:
         return port
 
     def state(self, name: str, unit: str, start: ca.SX | float, description: str = "",
-              periodic: bool = True) -> ca.SX:
+              periodic: bool = True, role: str = "") -> ca.SX:
         """Declare a differential state with a start value (expression of parameters).
 
         `periodic=False` marks a state that only accumulates (a counter such as the volume
-        ejected so far): it is left out when beat-start states are compared.
+        ejected so far): it is left out when beat-start states are compared. `role`
+        HEART_RHYTHM marks the heart's beat clock (a phase in beats, one per model),
+        PUMP_RHYTHM an asynchronous pump's; both are accumulating, never periodic.
         """
+        if role and periodic:
+            raise ValueError(f"{self._name(name)}: a rhythm ({role}) accumulates; "
+                             "declare it periodic=False")
         sym = ca.SX.sym(self._name(name))
         self.states.append(Variable(self._name(name), sym, unit, description, start,
-                                    periodic=periodic))
+                                    periodic=periodic, role=role))
         self.derivatives.append(ca.SX(0))
         return sym
 

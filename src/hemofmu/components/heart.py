@@ -6,7 +6,7 @@ from typing import ClassVar
 
 import casadi as ca
 
-from hemofmu.components.base import Component, ParameterSpec, Scope
+from hemofmu.components.base import HEART_RHYTHM, Component, ParameterSpec, Scope
 
 
 class Pacemaker(Component):
@@ -43,7 +43,8 @@ class Pacemaker(Component):
     )
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
-        phase = c.state("phase", "1", 0.0, "cardiac phase in beats", periodic=False)
+        phase = c.state("phase", "1", 0.0, "cardiac phase in beats", periodic=False,
+                        role=HEART_RHYTHM)
         c.der(phase, p["HR"] / 60.0)
         period = 60.0 / p["HR"]
         beat_time = (phase - ca.floor(phase)) * period

@@ -41,7 +41,7 @@ from typing import ClassVar
 
 import casadi as ca
 
-from hemofmu.components.base import Component, OnePort, ParameterSpec, Scope
+from hemofmu.components.base import PUMP_RHYTHM, Component, OnePort, ParameterSpec, Scope
 from hemofmu.components.pump_monitor import FULL_MARGIN
 
 P_ATM = 760.0  # mmHg, absolute pressure of the atmosphere
@@ -90,7 +90,8 @@ class PneumaticDriver(Component):
                                                     maximum=150.0))
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
-        phase = c.state("phase", "1", 0.0, "pump phase in beats", periodic=False)
+        phase = c.state("phase", "1", 0.0, "pump phase in beats", periodic=False,
+                        role=PUMP_RHYTHM)
         c.der(phase, p["BPM"] / 60.0)
         drive(c, p, phase)
 

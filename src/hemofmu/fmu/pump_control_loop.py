@@ -25,7 +25,7 @@ PAST_ONSET = 1e-3  # s: the step ends this far past the predicted onset, so the 
 SETTING_NAMES = ("BPM", "SYS", "P_min")
 BEAT_OUTPUTS = ("full_fill_beat_vad", "full_empty_beat_vad", "eject_time_beat_vad",
                 "fill_time_beat_vad", "stroke_volume_beat_vad")
-RECORDED = ("Q_out", "Q_in", "V_vad", "P_as", "P_la", "SAC.arterial_line.q")
+RECORDED = ("Q_out", "Q_in", "V_vad", "P_as", "P_la", "Q_sa")
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ import numpy as np
 
 from hemofmu.dae import Dae
 from hemofmu.model import Model
-from hemofmu.periodic import PHASE_STATE, common_period_beats, moving_states, phase_rates
+from hemofmu.periodic import common_period_beats, moving_states, phase_rates
 from hemofmu.result import Result
 from hemofmu.runloop import next_beat_end, run_loop
 from hemofmu.simulate import (
@@ -171,7 +171,7 @@ def simulate_beats(model: Model, solver: ReferenceSolver, s: State, beats: int,
                    experiment: Experiment) -> tuple[ReferenceStepper, Result]:
     """`beats` whole beats from s with the reference solver, no scenario events."""
     stepper = ReferenceStepper(solver, s, experiment)
-    t_end = s.t + beats / phase_rates(model.dae, s.p)[PHASE_STATE]
+    t_end = s.t + beats / phase_rates(model.dae, s.p)[model.dae.heart_phase]
     outcome = run_loop(model.dae, s.p, stepper, t_end, False,
                        (experiment.periodic_tolerance, experiment.min_beats), (), None)
     return stepper, to_result(model.dae, stepper.trace, outcome, stepper.located)
