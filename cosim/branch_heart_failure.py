@@ -23,7 +23,8 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.codegen.build import build_fmu
+from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.plots import finish
 

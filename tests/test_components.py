@@ -8,25 +8,15 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from hemofmu import components
 from hemofmu.components import REGISTRY
-from hemofmu.components.base import Component, Scope
-from hemofmu.components.coronary import CoronaryCirculation
+from hemofmu.components.base import Component, OnePort, Scope
 from hemofmu.components.heart import Pacemaker, Ventricle
-from hemofmu.components.pump_monitor import PumpBeatMonitor
-from hemofmu.components.vad import (
-    CannulaValve,
-    ElastanceChamber,
-    PneumaticChamber,
-    PneumaticDriver,
-    SynchronizedDriver,
-)
 from hemofmu.components.valves import Valve
 from hemofmu.components.vessels import (
     Atrium,
     Compliance,
-    FlowSource,
     Inertance,
-    PressureSource,
     Resistor,
 )
 
@@ -59,11 +49,18 @@ def param_values(params: dict[str, ca.SX], **values: float) -> list[tuple[ca.SX,
 
 
 def test_registry_names_every_component_class() -> None:
-    classes = (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
-               PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
-               PneumaticChamber, ElastanceChamber, CannulaValve, PumpBeatMonitor)
-    expected = {cls.__name__: cls for cls in classes}
-    assert expected == REGISTRY
+    modules = [getattr(components, name) for name in components.__all__ if name != "REGISTRY"]
+    found = {cls for module in modules for cls in vars(module).values()
+             if isinstance(cls, type) and issubclass(cls, Component)
+             and cls.__module__ == module.__name__}
+    assert found == set(REGISTRY.values())
+    assert all(REGISTRY[cls.__name__] is cls for cls in found)
+    assert OnePort not in REGISTRY.values()
+
+
+def test_a_second_component_of_the_same_name_is_refused() -> None:
+    with pytest.raises(TypeError, match="two components are named Resistor"):
+        type("Resistor", (Component,), {})
 
 
 def test_parameters_are_named_by_path() -> None:

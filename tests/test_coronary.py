@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.codegen.build import build_fmu
 from hemofmu.components.base import Scope
 from hemofmu.components.coronary import V_FLOOR, CoronaryCirculation
 from hemofmu.fig5 import PERFUSION_LEVELS, fig5
+from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.runner import Run

@@ -12,7 +12,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.validation import validate_fmu
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.codegen.build import build_fmu
+from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu_simulate import HEART_PHASE, FmuRunner, result_from_fmpy
 from hemofmu.fmu_simulate import simulate_fmu as run_fmu
 from hemofmu.indices import summarize

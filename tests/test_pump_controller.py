@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.codegen.build import build_fmu
+from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu.pump_control_loop import driver_ranges, run_pump_control
 from hemofmu.fmu.pump_controller import (
     BeatReading,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.codegen.build import build_fmu
 from hemofmu.components.base import Component, Scope
 from hemofmu.components.vad import (
     P_ATM,
@@ -23,6 +23,7 @@ from hemofmu.components.vad import (
     PneumaticDriver,
 )
 from hemofmu.coupling import Fmus, compare
+from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.periodic import common_period_beats

@@ -61,7 +61,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def cmd_build_fmu(args: argparse.Namespace) -> int:
     """Generate, compile and zip the FMU of a scenario."""
-    from hemofmu.codegen.build import build_fmu, scenario_spec
+    from hemofmu.codegen.build import build_fmu
+    from hemofmu.fmu.kernel import scenario_spec
     from hemofmu.model import load_model
 
     folder = UNITS if args.scenario in scenario_names(folder=UNITS) else SCENARIOS

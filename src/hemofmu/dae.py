@@ -61,6 +61,7 @@ class Dae:
     x_periodic: tuple[bool, ...] = ()
     x_roles: tuple[str, ...] = ()  # per state: "" or a role (components.base.RHYTHMS)
     index_groups: tuple[str, ...] = ()  # the netlist's summary index groups (hemofmu.indices)
+    descriptions: dict[str, str] = field(default_factory=dict)  # variable name -> what it is
 
     @property
     def inputs(self) -> list[ca.SX]:

@@ -18,7 +18,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.codegen.build import build_fmu
+from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.result import Result

@@ -161,6 +161,17 @@ def _outputs(netlist: Netlist, scopes: list[Scope], states: list[Variable],
     return names, exprs
 
 
+def _descriptions(netlist: Netlist, scopes: list[Scope],
+                  variables: list[Variable]) -> dict[str, str]:
+    """What each named variable is: the components' words; a netlist symbol adds its path."""
+    described = {v.name: v.description for v in variables}
+    described.update({name: text for s in scopes for name, text in s.output_descriptions.items()})
+    for symbol, path in netlist.outputs.items():
+        described[symbol] = f"{path}: {described[path]}" if described.get(path) else path
+    described["V_total"] = "total blood volume (ml) in the model's compartments"
+    return described
+
+
 def _latches(scopes: list[Scope], m: ca.SX, resolve: Callable[[ca.SX], ca.SX],
              source: str) -> tuple[list[Variable], ca.SX, ca.SX]:
     """The latches, the symbol of the modes before an event, and the latch update d+."""
@@ -224,6 +235,7 @@ def flatten(netlist: Netlist) -> Dae:
                          "not derivatives, residuals or guards")
     units = {v.name: v.unit for v in states + algebraics + modes + open_inputs + latches}
     y_names, y_exprs = _outputs(netlist, scopes, states, algebraics, units)
+    descriptions = _descriptions(netlist, scopes, states + algebraics + modes + latches)
     input_names, input_starts = _input_names(netlist, open_inputs)
     _check_aliases(netlist, specs,
                    set(y_names) | {v.name for v in states} | set(specs) | set(input_names))
@@ -255,5 +267,6 @@ def flatten(netlist: Netlist) -> Dae:
         d_start=tuple(float(v.start) for v in latches),
         x_periodic=tuple(v.periodic for v in states),
         x_roles=tuple(v.role for v in states),
+        descriptions=descriptions,
         index_groups=netlist.indices,
     )

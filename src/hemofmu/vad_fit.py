@@ -27,9 +27,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
+from hemofmu.codegen.build import build_fmu
 from hemofmu.components.vad import ElastanceChamber
 from hemofmu.dae import Dae
+from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.periodic import whole_beat_starts

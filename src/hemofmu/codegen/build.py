@@ -20,7 +20,6 @@ from hemofmu.codegen.render import model_description, model_header
 from hemofmu.codegen.variables import variable_table
 from hemofmu.dae import Dae
 from hemofmu.errors import InputError
-from hemofmu.model import Model
 
 RUNTIME = Path(__file__).parent / "runtime"
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
@@ -109,14 +108,3 @@ def build_fmu(spec: FmuSpec, out: Path) -> Path:
         partial.replace(out)
     return out
 
-
-FMI_TYPE_CHOICES = {"cs": ("cs",), "me": ("me",), "both": ("cs", "me")}
-
-
-def scenario_spec(model: Model, fmi_type: str = "both") -> FmuSpec:
-    """The FmuSpec of a loaded scenario: identifier hemofmu_<scenario>."""
-    if fmi_type not in FMI_TYPE_CHOICES:
-        raise InputError("build-fmu", "--fmi-type", f"{fmi_type!r}: choose cs, me or both")
-    name = model.scenario.name
-    return FmuSpec(model.dae, model.parameters, f"hemofmu_{name}",
-                   f"hemofmu {name}: {model.scenario.description}", FMI_TYPE_CHOICES[fmi_type])

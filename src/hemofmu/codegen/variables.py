@@ -53,6 +53,13 @@ class FmiVariable:
     minimum: float = -math.inf
 
 
+def per_second(unit: str) -> str:
+    """The unit of a time derivative: ml -> ml/s, ml/s -> ml/s^2, 1 -> 1/s."""
+    if not unit:
+        return ""
+    return f"{unit}^2" if unit.endswith("/s") else f"{unit}/s"
+
+
 def fmi_name(dae: Dae, name: str) -> str:
     """The FMI name of a parameter: its short alias if it has one, else its dotted path."""
     short = {target: alias for alias, target in dae.aliases.items()}
@@ -79,18 +86,21 @@ def variable_table(dae: Dae, values: np.ndarray,
             description=description, start=start, positive=True)
     for name in dae.u_names:
         add(name=name, kind="input", causality="input", variability="continuous",
-            unit=dae.units.get(name, ""), description="input", start=input_starts.get(name, 0.0))
+            unit=dae.units.get(name, ""), description=dae.descriptions.get(name, "input"),
+            start=input_starts.get(name, 0.0))
     for name in dae.y_names:
         add(name=name, kind="output", causality="output", variability="continuous",
-            unit=dae.units.get(name, ""), description="output", initial="calculated")
+            unit=dae.units.get(name, ""), description=dae.descriptions.get(name, ""),
+            initial="calculated")
     first_state = len(table)
     for name in dae.x_names:
         add(name=name, kind="state", causality="local", variability="continuous",
-            unit=dae.units.get(name, ""), description="state", initial="calculated")
+            unit=dae.units.get(name, ""), description=dae.descriptions.get(name, ""),
+            initial="calculated")
     for k, name in enumerate(dae.x_names):
         add(name=f"der({name})", kind="derivative", causality="local", variability="continuous",
-            unit="", description=f"time derivative of {name}", initial="calculated",
-            derivative_of=first_state + k + 1)
+            unit=per_second(dae.units.get(name, "")), description=f"time derivative of {name}",
+            initial="calculated", derivative_of=first_state + k + 1)
     for name, description in SOLVER_STATISTICS:
         add(name=name, kind="statistic", causality="local", variability="discrete", unit="",
             description=description, initial="calculated")

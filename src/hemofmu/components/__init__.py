@@ -1,30 +1,10 @@
-"""Component library: every block family in its own module; `REGISTRY` maps netlist type names."""
+"""Component library: every block family in its own module; `REGISTRY` maps netlist type names.
 
-from hemofmu.components.base import Component
-from hemofmu.components.coronary import CoronaryCirculation
-from hemofmu.components.heart import Pacemaker, Ventricle
-from hemofmu.components.pump_monitor import PumpBeatMonitor
-from hemofmu.components.vad import (
-    CannulaValve,
-    ElastanceChamber,
-    PneumaticChamber,
-    PneumaticDriver,
-    SynchronizedDriver,
-)
-from hemofmu.components.valves import Valve
-from hemofmu.components.vessels import (
-    Atrium,
-    Compliance,
-    FlowSource,
-    Inertance,
-    PressureSource,
-    Resistor,
-)
+Importing this package imports every component module, and each component class registers
+itself (hemofmu.components.base.Component); a new module only needs its line below.
+"""
 
-REGISTRY: dict[str, type[Component]] = {
-    cls.__name__: cls
-    for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
-                PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver,
-                SynchronizedDriver, PneumaticChamber, ElastanceChamber, CannulaValve,
-                PumpBeatMonitor)
-}
+from hemofmu.components import coronary, heart, pump_monitor, vad, valves, vessels
+from hemofmu.components.base import REGISTRY
+
+__all__ = ["REGISTRY", "coronary", "heart", "pump_monitor", "vad", "valves", "vessels"]

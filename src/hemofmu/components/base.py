@@ -90,6 +90,7 @@ class Scope:
     signal_inputs: dict[str, Variable] = field(default_factory=dict)
     signal_outputs: dict[str, ca.SX] = field(default_factory=dict)
     outputs: list[tuple[str, ca.SX, str]] = field(default_factory=list)
+    output_descriptions: dict[str, str] = field(default_factory=dict)
     blood_volume: list[ca.SX] = field(default_factory=list)
     fill_weights: list[tuple[int, ca.SX]] = field(default_factory=list)
     constraints: list[tuple[ca.SX, str]] = field(default_factory=list)
@@ -188,9 +189,11 @@ class Scope:
         """Offer a signal output to other components."""
         self.signal_outputs[name] = expr
 
-    def output(self, name: str, expr: ca.SX, unit: str) -> None:
-        """Name a derived quantity so it can be recorded and plotted."""
+    def output(self, name: str, expr: ca.SX, unit: str, description: str) -> None:
+        """Name a derived quantity so it can be recorded and plotted; the description
+        reaches the FMU's modelDescription."""
         self.outputs.append((self._name(name), expr, unit))
+        self.output_descriptions[self._name(name)] = description
 
     def holds_blood(self, volume: ca.SX, fill_weight: ca.SX | None = None) -> None:
         """Count a volume state (ml) in the total blood volume.
@@ -204,18 +207,33 @@ class Scope:
             self.fill_weights.append((index, fill_weight))
 
 
+REGISTRY: dict[str, type[Component]] = {}  # netlist type name -> class, filled by subclassing
+
+
 class Component:
-    """Base class: subclasses list their parameters and write `equations`."""
+    """Base class: subclasses list their parameters and write `equations`.
+
+    Every subclass registers itself under its class name (the netlist's `type`), unless
+    declared `class Name(Component, abstract=True)` (a base for other components)."""
 
     parameters: ClassVar[tuple[ParameterSpec, ...]] = ()
     options: ClassVar[dict[str, float]] = {}
+
+    def __init_subclass__(cls, abstract: bool = False, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        if abstract:
+            return
+        if cls.__name__ in REGISTRY:
+            raise TypeError(f"two components are named {cls.__name__}: "
+                            f"{REGISTRY[cls.__name__].__module__} and {cls.__module__}")
+        REGISTRY[cls.__name__] = cls
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         """Declare ports, states, algebraics and residuals in scope `c`."""
         raise NotImplementedError
 
 
-class OnePort(Component):
+class OnePort(Component, abstract=True):
     """A two-terminal element: inlet and outlet ports, the through-flow q = inlet.q."""
 
     def two_ports(self, c: Scope) -> tuple[Port, Port]:

@@ -68,7 +68,7 @@ def switched_flow(c: Scope, name: str, upstream: ca.SX, downstream: ca.SX,
     drop = upstream - downstream
     c.guard(forward, drop)
     flow = drop / ca.if_else(forward > 0.5, forward_resistance, backward_resistance)
-    c.output(name, flow, "ml/s")
+    c.output(name, flow, "ml/s", f"coronary flow {name} (positive downstream)")
     return flow
 
 
@@ -120,7 +120,8 @@ class CoronaryCirculation(Component):
                                p["R_lad2"])
         q_ven = switched_flow(c, "Q_ven", p_ven, p_ra, leaving(p["R_ven"], v_ven), p["R_ven"])
         q_ex = (p_ven - thebesian.p + p["P_venoff"]) / leaving(p["R_ex"], v_ven)
-        c.output("Q_ex", q_ex, "ml/s")
+        c.output("Q_ex", q_ex, "ml/s", "extraordinary (thebesian) venous flow to the right "
+                 "atrium")
         q_art = q_lcx1 + q_lad1
         c.residual(p_lca - (inlet.p - p["R_lca"] * q_art))
         c.residual(inlet.q - q_art)
@@ -129,10 +130,13 @@ class CoronaryCirculation(Component):
         c.der(v_lcx, q_lcx1 - q_lcx2)
         c.der(v_lad, q_lad1 - q_lad2)
         c.der(v_ven, q_lcx2 + q_lad2 - q_ven - q_ex)
-        for name, expr in (("P_lcx", p_lcx), ("P_lad", p_lad), ("P_ven", p_ven),
-                           ("P_sqz", squeeze)):
-            c.output(name, expr, "mmHg")
-        c.output("Q_art", q_art, "ml/s")
-        c.output("Q_capillary_to_vein", q_lcx2 + q_lad2, "ml/s")
+        for name, expr, what in (("P_lcx", p_lcx, "lcx bed pressure"),
+                                 ("P_lad", p_lad, "lad bed pressure"),
+                                 ("P_ven", p_ven, "coronary venous pressure"),
+                                 ("P_sqz", squeeze, "myocardial squeeze pressure")):
+            c.output(name, expr, "mmHg", what)
+        c.output("Q_art", q_art, "ml/s", "coronary arterial inflow")
+        c.output("Q_capillary_to_vein", q_lcx2 + q_lad2, "ml/s",
+                 "flow from the capillary beds to the coronary veins")
         for volume in (v_lcx, v_lad, v_ven):
             c.holds_blood(volume)

@@ -61,10 +61,10 @@ class Pacemaker(Component):
                             0.0)
         c.signal_out("activation", activation)
         c.signal_out("atrial_activation", atrial)
-        c.output("atrial_activation", atrial, "1")
+        c.output("atrial_activation", atrial, "1", "atrial activation e_a(t)")
         c.signal_out("phase", phase)
         c.signal_out("beat_time", beat_time)
-        c.output("activation", activation, "1")
+        c.output("activation", activation, "1", "ventricular activation e(t)")
 
 
 class Ventricle(Component):
@@ -122,6 +122,6 @@ class Ventricle(Component):
         c.residual(pressure - (active + passive + p["C"]))
         c.residual(inlet.p - pressure)
         c.residual(outlet.p - pressure)
-        c.output("P", pressure, "mmHg")
+        c.output("P", pressure, "mmHg", "ventricular pressure")
         c.signal_out("pressure", pressure)
         c.holds_blood(volume)

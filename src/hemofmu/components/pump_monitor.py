@@ -70,11 +70,13 @@ class PumpBeatMonitor(Component):
             c.on(systole, flag, seen)
             c.on(systole, timing, ca.if_else(seen > 0.5, when, whole_phase))
             c.on(systole, seen, 0.0)
-            c.output(f"full_{what}_beat", flag, "1")
-            c.output(f"{timed}_time_beat", timing, "s")
+            c.output(f"full_{what}_beat", flag, "1",
+                     f"1 if the last pump beat reached the {what} stop")
+            c.output(f"{timed}_time_beat", timing, "s",
+                     f"time into the last beat's {timed} phase when the {what} stop was met")
         c.on(systole, at_onset, ejected)
         c.on(systole, count, count + 1.0)
         c.on(systole, stroke, ejected - at_onset)
         c.on(systole, t_sys, c.time)
-        c.output("stroke_volume_beat", stroke, "ml")
-        c.output("onsets", count, "1")
+        c.output("stroke_volume_beat", stroke, "ml", "volume ejected in the last pump beat")
+        c.output("onsets", count, "1", "pump systole onsets counted")

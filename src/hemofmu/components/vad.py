@@ -70,7 +70,7 @@ def drive(c: Scope, p: dict[str, ca.SX], phase: ca.SX) -> None:
     span = ca.fmax(p["P_max"] - p["P_min"], 1e-6)
     c.signal_out("pressure", pressure)
     c.signal_out("activation", (pressure - p["P_min"]) / span)
-    c.output("P_pn", pressure, "mmHg")
+    c.output("P_pn", pressure, "mmHg", "pneumatic driver pressure")
     c.signal_out("phase", phase)
     c.signal_out("systole", systole)
 
@@ -108,7 +108,7 @@ class SynchronizedDriver(Component):
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         phase = c.signal_in("heart_phase", "1") - p["delay"]
-        c.output("phase", phase, "1")
+        c.output("phase", phase, "1", "pump phase in beats (heart phase - delay)")
         drive(c, p, phase)
 
 
@@ -134,9 +134,12 @@ def membrane_stops(c: Scope, p: dict[str, ca.SX], volume: ca.SX) -> ca.SX:
     the stops as signals `fill_room`, `empty_room` (ml) and the fill outputs."""
     c.signal_out("fill_room", p["V_max"] - volume)
     c.signal_out("empty_room", volume - p["V_min"])
-    c.output("fill_fraction", (volume - p["V_min"]) / (p["V_max"] - p["V_min"]), "1")
-    c.output("full_fill", ca.if_else(volume >= p["V_max"] - FULL_MARGIN, 1.0, 0.0), "1")
-    c.output("full_empty", ca.if_else(volume <= p["V_min"] + FULL_MARGIN, 1.0, 0.0), "1")
+    c.output("fill_fraction", (volume - p["V_min"]) / (p["V_max"] - p["V_min"]), "1",
+             "blood chamber fill between the membrane stops (0 empty, 1 full)")
+    c.output("full_fill", ca.if_else(volume >= p["V_max"] - FULL_MARGIN, 1.0, 0.0), "1",
+             "1 while the membrane is at its fill stop")
+    c.output("full_empty", ca.if_else(volume <= p["V_min"] + FULL_MARGIN, 1.0, 0.0), "1",
+             "1 while the membrane is at its empty stop")
     return p["k_m"] * (ca.exp((volume - p["V_max"]) / p["dV"])
                        - ca.exp((p["V_min"] - volume) / p["dV"]))
 
@@ -170,7 +173,7 @@ class PneumaticChamber(Component):
         air_volume = p["V_max"] + p["V_dead"] - volume
         c.der(air, (P_ATM + air) * (air_flow + volume_rate) / air_volume)
         c.residual(pressure - (air + membrane_stops(c, p, volume)))
-        c.output("P_b", pressure, "mmHg")
+        c.output("P_b", pressure, "mmHg", "blood chamber pressure")
 
 
 class ElastanceChamber(Component):
@@ -207,7 +210,7 @@ class ElastanceChamber(Component):
         drive = p["P_act"] * activation + p["P_pas"] * (1.0 - activation)
         c.residual(pressure - (elastance * (volume - p["V0"]) + drive
                                + membrane_stops(c, p, volume)))
-        c.output("P_b", pressure, "mmHg")
+        c.output("P_b", pressure, "mmHg", "blood chamber pressure")
 
 
 class CannulaValve(OnePort):

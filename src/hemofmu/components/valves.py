@@ -36,4 +36,4 @@ class Valve(OnePort):
         resistance = ca.if_else(is_open > 0.5, p["R_open"], p["R_closed"])
         c.residual(inlet.q - pressure_drop / resistance)
         c.guard(is_open, pressure_drop)
-        c.output("q", inlet.q, "ml/s")
+        c.output("q", inlet.q, "ml/s", "flow through the valve")

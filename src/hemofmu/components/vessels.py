@@ -43,7 +43,7 @@ class Compliance(Component):
         volume = c.state("V", "ml", start, "blood volume")
         c.der(volume, port.q)
         c.residual(port.p - (volume - p["V0"]) * self.elastance(c, p))
-        c.output("p", port.p, "mmHg")
+        c.output("p", port.p, "mmHg", "chamber pressure")
         c.holds_blood(volume, fill_weight=p["C"])
 
 
@@ -90,7 +90,7 @@ class PressureSource(Component):
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         port = c.port("port")
         c.residual(port.p - c.signal_in("pressure", "mmHg"))
-        c.output("q", -port.q, "ml/s")
+        c.output("q", -port.q, "ml/s", "flow the source delivers into its node")
 
 
 class FlowSource(Component):
@@ -105,7 +105,7 @@ class FlowSource(Component):
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         port = c.port("port")
         c.residual(port.q + c.signal_in("flow", "ml/s"))
-        c.output("p", port.p, "mmHg")
+        c.output("p", port.p, "mmHg", "pressure at the source's node")
 
 
 class Resistor(OnePort):
@@ -125,7 +125,7 @@ class Resistor(OnePort):
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         inlet, outlet = self.two_ports(c)
         c.residual(inlet.q - (inlet.p - outlet.p) / p["R"])
-        c.output("q", inlet.q, "ml/s")
+        c.output("q", inlet.q, "ml/s", "flow from inlet to outlet")
 
 
 class Inertance(OnePort):

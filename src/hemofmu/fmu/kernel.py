@@ -6,7 +6,10 @@ from pathlib import Path
 
 from hemofmu.codegen.build import FmuSpec
 from hemofmu.codegen.cache import cached_fmu
+from hemofmu.errors import InputError
 from hemofmu.model import Model
+
+FMI_TYPE_CHOICES = {"cs": ("cs",), "me": ("me",), "both": ("cs", "me")}
 
 
 def kernel_of(model: Model, fmi_types: tuple[str, ...] = ("cs",)) -> Path:
@@ -14,3 +17,12 @@ def kernel_of(model: Model, fmi_types: tuple[str, ...] = ("cs",)) -> Path:
     netlist = model.scenario.netlist.stem
     return cached_fmu(FmuSpec(model.dae, model.parameters, f"hemofmu_{netlist}",
                               f"hemofmu kernel of netlist {netlist}", fmi_types))
+
+
+def scenario_spec(model: Model, fmi_type: str = "both") -> FmuSpec:
+    """The FmuSpec of a loaded scenario: identifier hemofmu_<scenario>."""
+    if fmi_type not in FMI_TYPE_CHOICES:
+        raise InputError("build-fmu", "--fmi-type", f"{fmi_type!r}: choose cs, me or both")
+    name = model.scenario.name
+    return FmuSpec(model.dae, model.parameters, f"hemofmu_{name}",
+                   f"hemofmu {name}: {model.scenario.description}", FMI_TYPE_CHOICES[fmi_type])
