@@ -34,7 +34,7 @@ OCCLUDED_R_VEN = 1e9  # mmHg*s/ml
 
 
 @dataclass(frozen=True)
-class Beat:
+class DrivingBeat:
     """One steady beat of the closed loop: time from beat start (s), P_lv and P_as (mmHg)."""
 
     t: np.ndarray
@@ -54,17 +54,17 @@ class Beat:
         return lv, pulse
 
 
-def steady_beat(result: Result) -> Beat:
+def steady_beat(result: Result) -> DrivingBeat:
     """The last complete beat of a closed-loop result."""
     a, b = result.last_beats(1)
     mask = result.window(a, b)
-    return Beat(result.t[mask] - a, result["P_lv"][mask], result["P_as"][mask])
+    return DrivingBeat(result.t[mask] - a, result["P_lv"][mask], result["P_as"][mask])
 
 
-def drive(fmu: Path, beat: Beat, r_ven: float) -> dict[str, np.ndarray]:
+def drive(fmu: Path, beat: DrivingBeat, r_ven: float) -> dict[str, np.ndarray]:
     """Run the unit FMU through the perfusion levels; the recorded signals per 1 ms."""
     runner = FmuRunner(fmu, start_values={"R_ven": r_ven})
-    names = ["Q_lcx2", "Q_lad2", "Q_art", "P_ven"]
+    names = ["Q_cv", "Q_art", "P_ven"]
     rows = []
     total = SECONDS_PER_LEVEL * len(PERFUSION_LEVELS)
     for k in range(round(total / COMM_STEP)):
@@ -79,7 +79,7 @@ def drive(fmu: Path, beat: Beat, r_ven: float) -> dict[str, np.ndarray]:
     runner.close()
     data = np.array(rows)
     return {"t": data[:, 0], "P_il": data[:, 1], "level": data[:, 2],
-            "Q_cap_to_vein": data[:, 3] + data[:, 4], "Q_art": data[:, 5], "P_ven": data[:, 6]}
+            "Q_cv": data[:, 3], "Q_art": data[:, 4], "P_ven": data[:, 5]}
 
 
 def level_summary(run: dict[str, np.ndarray], period: float) -> list[dict[str, float]]:
@@ -91,8 +91,8 @@ def level_summary(run: dict[str, np.ndarray], period: float) -> list[dict[str, f
         last = math.floor((k + 1) * SECONDS_PER_LEVEL / period + 1e-9) * period
         mask = (run["t"] > first + 1e-9) & (run["t"] <= last + 1e-9)
         rows.append({"perfusion_mmhg": level,
-                     "capillary_to_vein_mean_ml_s": float(np.mean(run["Q_cap_to_vein"][mask])),
-                     "capillary_to_vein_min_ml_s": float(np.min(run["Q_cap_to_vein"][mask])),
+                     "capillary_to_vein_mean_ml_s": float(np.mean(run["Q_cv"][mask])),
+                     "capillary_to_vein_min_ml_s": float(np.min(run["Q_cv"][mask])),
                      "coronary_inflow_mean_ml_s": float(np.mean(run["Q_art"][mask])),
                      "coronary_venous_mean_mmhg": float(np.mean(run["P_ven"][mask]))})
     return rows
@@ -102,7 +102,7 @@ def plot(runs: dict[str, dict[str, np.ndarray]], path: Path) -> None:
     """Two panels like the paper's Fig. 5: A normal, B sinus occlusion."""
     fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     for ax, (label, run) in zip(axes, runs.items(), strict=True):
-        ax.plot(run["t"], run["Q_cap_to_vein"], lw=0.5, color="tab:blue")
+        ax.plot(run["t"], run["Q_cv"], lw=0.5, color="tab:blue")
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylabel("Q_lcx2 + Q_lad2, ml/s")
         ax.set_title(label, fontsize=10)

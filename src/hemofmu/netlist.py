@@ -8,7 +8,7 @@ from pathlib import Path
 from hemofmu.components import REGISTRY
 from hemofmu.components.base import Component
 from hemofmu.errors import InputError
-from hemofmu.parameters import read_toml
+from hemofmu.parameters import read_toml, toml_number
 
 NETLIST_KEYS = {"description", "components", "blocks", "connections", "signals", "outputs",
                 "aliases", "inputs", "indices"}
@@ -52,9 +52,7 @@ def _instance(source: str, path: str, raw: object) -> Instance:
             continue
         if key not in cls.options:
             raise InputError(source, f"{path}.{key}", f"unknown option for {kind}")
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(source, f"{path}.{key}", f"option must be a number, got {value!r}")
-        options[key] = float(value)
+        options[key] = toml_number(source, f"{path}.{key}", value, "option")
     return Instance(path, cls, options)
 
 
@@ -91,10 +89,8 @@ def _inputs(source: str, raw: object) -> dict[str, tuple[str, float]]:
     for name, entry in raw.items():
         if not isinstance(entry, dict) or not isinstance(entry.get("signal"), str):
             raise InputError(source, f"inputs.{name}", "needs signal = \"component.input\"")
-        start = entry.get("start", 0.0)
-        if isinstance(start, bool) or not isinstance(start, int | float):
-            raise InputError(source, f"inputs.{name}.start", f"must be a number, got {start!r}")
-        inputs[name] = (entry["signal"], float(start))
+        start = toml_number(source, f"inputs.{name}.start", entry.get("start", 0.0), "start")
+        inputs[name] = (entry["signal"], start)
     return inputs
 
 

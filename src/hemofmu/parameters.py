@@ -37,6 +37,14 @@ def read_toml(path: Path) -> dict:
         raise InputError(str(path), "-", f"malformed TOML: {exc}") from None
 
 
+def toml_number(origin: str, key: str, raw: object, what: str = "value") -> float:
+    """A TOML value that must be a finite number (a bool is not one); else an InputError
+    naming the file and key."""
+    if isinstance(raw, bool) or not isinstance(raw, int | float) or not math.isfinite(raw):
+        raise InputError(origin, key, f"{what} must be a finite number, got {raw!r}")
+    return float(raw)
+
+
 def parse_entry(raw: object, origin: str, key: str) -> Entry:
     """Check one `{value, unit, source}` table and return it as an Entry."""
     if not isinstance(raw, dict) or "value" not in raw:
@@ -44,15 +52,11 @@ def parse_entry(raw: object, origin: str, key: str) -> Entry:
     unknown = set(raw) - {"value", "unit", "source"}
     if unknown:
         raise InputError(origin, key, f"unknown field(s) {sorted(unknown)}")
-    value = raw["value"]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(origin, key, f"value must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise InputError(origin, key, f"value must be finite, got {value}")
+    value = toml_number(origin, key, raw["value"])
     unit = raw.get("unit")
     if not isinstance(unit, str) or not unit.strip():
         raise InputError(origin, key, "missing unit")
-    return Entry(float(value), unit, str(raw.get("source", "")), origin)
+    return Entry(value, unit, str(raw.get("source", "")), origin)
 
 
 def flatten_entries(table: dict, origin: str, prefix: str = "") -> dict[str, Entry]:

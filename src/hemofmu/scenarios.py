@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from hemofmu.errors import InputError
-from hemofmu.parameters import Entry, flatten_entries, parse_entry, read_toml
+from hemofmu.parameters import Entry, flatten_entries, parse_entry, read_toml, toml_number
 
 SCENARIO_KEYS = {"description", "extends", "netlist", "parameters", "duration", "overrides",
                  "events"}
@@ -67,13 +66,12 @@ def parse_events(raw: object, origin: str) -> tuple[Event, ...]:
         unknown = set(item) - {"time", "parameter", "value", "unit", "source"}
         if unknown:
             raise InputError(origin, f"{key}.{sorted(unknown)[0]}", "unknown key in an event")
-        time = item["time"]
-        if (isinstance(time, bool) or not isinstance(time, int | float) or not time >= 0.0
-                or not math.isfinite(time)):
-            raise InputError(origin, f"{key}.time", f"must be a number >= 0, got {time!r}")
+        time = toml_number(origin, f"{key}.time", item["time"], "time")
+        if time < 0.0:
+            raise InputError(origin, f"{key}.time", f"must be >= 0, got {time!r}")
         entry = parse_entry({f: item[f] for f in ("value", "unit", "source") if f in item},
                             origin, f"{key}.{item['parameter']}")
-        events.append(Event(float(time), str(item["parameter"]), entry))
+        events.append(Event(time, str(item["parameter"]), entry))
     return tuple(sorted(events, key=lambda e: e.time))
 
 
@@ -99,10 +97,10 @@ def load_scenario(name: str, root: Path | None = None, folder: str = SCENARIOS,
         raise InputError(str(path), "overrides", "expected a table of {value, unit} entries")
     overrides.update(flatten_entries(raw_overrides, str(path)))
     events = (parent.events if parent else ()) + parse_events(data.get("events", []), str(path))
-    duration = data.get("duration", parent.duration if parent else 60.0)
-    if (isinstance(duration, bool) or not isinstance(duration, int | float)
-            or not math.isfinite(duration) or duration <= 0):
-        raise InputError(str(path), "duration", f"must be a positive number, got {duration!r}")
+    duration = toml_number(str(path), "duration",
+                           data.get("duration", parent.duration if parent else 60.0), "duration")
+    if duration <= 0:
+        raise InputError(str(path), "duration", f"must be positive, got {duration!r}")
     netlist = data.get("netlist", parent.netlist.stem if parent else "circulation")
     parameters = data.get("parameters",
                           [f.stem for f in parent.parameter_files] if parent else None)
