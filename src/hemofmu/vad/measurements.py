@@ -1,0 +1,159 @@
+"""Measured POLVAD series: the CSV format of the rig data and of a user's own measurements.
+
+One file per series. The first row names the columns with their units, `name [unit]`;
+every further row is one sample. Required columns (any order, more are ignored):
+
+| column | meaning                                              | units accepted         |
+|--------|------------------------------------------------------|------------------------|
+| t      | time                                                 | s, ms                  |
+| P_pn   | driver (supply) pressure                             | mmHg, kPa, Pa          |
+| P_in   | inlet cannula pressure                               | mmHg, kPa, Pa          |
+| Q_in   | inlet cannula flow, into the pump                    | ml/s, l/min, L/min     |
+| P_out  | outlet cannula pressure                              | mmHg, kPa, Pa          |
+| Q_out  | outlet cannula flow, out of the pump                 | ml/s, l/min, L/min     |
+| dP     | set pressure difference of the driver, P_max - P_min | mmHg, kPa, Pa          |
+
+Time must increase with a constant step (the sampling step Δ, within 1 %); a missing
+sample (a gap), a repeated or decreasing time, an empty, non-numeric or non-finite value, a
+missing column or an unknown unit is an InputError naming the file and the line.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hemofmu.errors import InputError
+
+COLUMNS = ("t", "P_pn", "P_in", "Q_in", "P_out", "Q_out", "dP")
+PRESSURE = {"mmHg": 1.0, "kPa": 7.500617, "Pa": 7.500617e-3}
+FLOW = {"ml/s": 1.0, "l/min": 1000.0 / 60.0, "L/min": 1000.0 / 60.0}
+UNITS = {"t": {"s": 1.0, "ms": 1e-3}, "Q_in": FLOW, "Q_out": FLOW,
+         **{name: PRESSURE for name in ("P_pn", "P_in", "P_out", "dP")}}
+CANONICAL = {"t": "s", "Q_in": "ml/s", "Q_out": "ml/s",
+             **{name: "mmHg" for name in ("P_pn", "P_in", "P_out", "dP")}}
+STEP_TOLERANCE = 0.01  # relative deviation of a time step from the first one
+
+
+@dataclass(frozen=True)
+class Series:
+    """One measured series in canonical units (s, mmHg, ml/s), named after its file."""
+
+    name: str
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    @property
+    def step(self) -> float:
+        """Sampling step Δ (s)."""
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def set_difference(self) -> float:
+        """The driver's set pressure difference P_max - P_min of the series (mmHg, mean)."""
+        return float(np.mean(self.signals["dP"]))
+
+
+def parse_header(path: Path, header: list[str], line: int) -> dict[str, tuple[int, float]]:
+    """Column name -> (index, factor to canonical units) from the `name [unit]` header."""
+    found: dict[str, tuple[int, float]] = {}
+    for index, cell in enumerate(header):
+        name, _, rest = cell.strip().partition("[")
+        name, unit = name.strip(), rest.rstrip("] ").strip()
+        if name not in UNITS:
+            continue
+        if not rest:
+            raise InputError(str(path), f"line {line}", f"column {name!r} has no unit ([unit])")
+        if unit not in UNITS[name]:
+            raise InputError(str(path), f"line {line}", f"column {name!r}: unknown unit {unit!r}; "
+                             f"accepted {', '.join(UNITS[name])}")
+        found[name] = (index, UNITS[name][unit])
+    missing = [name for name in COLUMNS if name not in found]
+    if missing:
+        raise InputError(str(path), f"line {line}", f"missing column(s) {', '.join(missing)} "
+                         f"(needs {', '.join(COLUMNS)})")
+    return found
+
+
+def parse_rows(path: Path, rows: list[tuple[int, list[str]]],
+               columns: dict[str, tuple[int, float]]) -> np.ndarray:
+    """Samples x COLUMNS in canonical units; a bad cell names its line in the file."""
+    data = np.empty((len(rows), len(COLUMNS)))
+    for k, (line, row) in enumerate(rows):
+        for j, name in enumerate(COLUMNS):
+            index, factor = columns[name]
+            cell = row[index].strip() if index < len(row) else ""
+            try:
+                value = float(cell)
+            except ValueError:
+                value = math.nan
+            if not math.isfinite(value):
+                raise InputError(str(path), f"line {line}",
+                                 f"column {name}: not a finite number ({cell!r})")
+            data[k, j] = value * factor
+    return data
+
+
+def check_time(path: Path, t: np.ndarray, lines: list[int]) -> None:
+    """Strictly increasing time with a constant step; else the first bad line is named."""
+    if len(t) < 3:
+        raise InputError(str(path), "-", f"only {len(t)} samples")
+    steps = np.diff(t)
+    decreasing = np.flatnonzero(steps <= 0.0)
+    if decreasing.size:
+        k = int(decreasing[0])
+        raise InputError(str(path), f"line {lines[k + 1]}",
+                         f"time {t[k + 1]:g} s does not increase (previous {t[k]:g} s)")
+    uneven = np.flatnonzero(np.abs(steps - steps[0]) > STEP_TOLERANCE * steps[0])
+    if uneven.size:
+        k = int(uneven[0])
+        raise InputError(str(path), f"line {lines[k + 1]}", f"time step {steps[k]:g} s "
+                         f"differs from the sampling step {steps[0]:g} s (a gap or uneven step)")
+
+
+def load_series(path: Path) -> Series:
+    """Read and check one measured series (see the module docstring for the format)."""
+    try:
+        with path.open(newline="") as handle:
+            reader = csv.reader(handle)
+            rows = [(reader.line_num, row) for row in reader
+                    if row and not row[0].lstrip().startswith("#")]
+    except OSError as exc:
+        raise InputError(str(path), "-", f"cannot read: {exc.strerror}") from None
+    if not rows:
+        raise InputError(str(path), "line 1", "empty file")
+    header_line, header = rows[0]
+    columns = parse_header(path, header, header_line)
+    data = parse_rows(path, rows[1:], columns)
+    check_time(path, data[:, 0], [line for line, _ in rows[1:]])
+    return Series(path.stem, data[:, 0], {name: data[:, j] for j, name in enumerate(COLUMNS)
+                                          if name != "t"})
+
+
+def load_folder(folder: Path) -> list[Series]:
+    """Every `*.csv` series of a folder, sorted by set pressure difference; all must share Δ."""
+    paths = sorted(folder.glob("*.csv"))
+    if not paths:
+        raise InputError(str(folder), "-", "no *.csv series in the folder")
+    series = sorted((load_series(p) for p in paths), key=lambda s: s.set_difference)
+    for s in series[1:]:
+        if abs(s.step - series[0].step) > STEP_TOLERANCE * series[0].step:
+            raise InputError(str(folder / f"{s.name}.csv"), "-", f"sampling step "
+                             f"{s.step:g} s differs from {series[0].name}'s {series[0].step:g} s")
+    return series
+
+
+def write_series(path: Path, series: Series, comments: list[str]) -> None:
+    """Write a series in the format `load_series` reads (canonical units, comment lines)."""
+    lines = [f"# {text}" for text in comments]
+    lines.append(",".join(f"{name} [{CANONICAL[name]}]" for name in COLUMNS))
+    data = np.column_stack([series.t, *[series[name] for name in COLUMNS[1:]]])
+    lines += [",".join(f"{v:.6g}" for v in row) for row in data]
+    path.write_text("\n".join(lines) + "\n")
