@@ -2,6 +2,7 @@
 
 from hemofmu.components.base import Component
 from hemofmu.components.coronary import CoronaryCirculation
+from hemofmu.components.fuzzy_arx import FuzzyArxFlow
 from hemofmu.components.heart import Pacemaker, Ventricle
 from hemofmu.components.pump_monitor import PumpBeatMonitor
 from hemofmu.components.vad import (
@@ -26,5 +27,5 @@ REGISTRY: dict[str, type[Component]] = {
     for cls in (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
                 PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver,
                 SynchronizedDriver, PneumaticChamber, ElastanceChamber, CannulaValve,
-                PumpBeatMonitor)
+                PumpBeatMonitor, FuzzyArxFlow)
 }
