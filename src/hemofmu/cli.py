@@ -89,6 +89,37 @@ def cmd_fit_vad(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identify_vad(args: argparse.Namespace) -> int:
+    """The POLVAD identification experiment: fuzzy ARX model, table, Figs. 8-10."""
+    from hemofmu.outputs import json_writer, write_outputs
+    from hemofmu.scenarios import models_root
+    from hemofmu.vad.experiment import comparison_table, per_series_table, run_experiment
+    from hemofmu.vad.figures import write_figures
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    run = run_experiment(Path(args.data) if args.data else None, out,
+                         models_root() if args.write else None)
+    report = {k: v for k, v in run.items() if k not in ("flows", "series", "identified")}
+    table = comparison_table(report) + "\n\n" + per_series_table(report) + "\n"
+    write_outputs(out, {"identification.json": json_writer(report),
+                        "comparison.md": lambda p: p.write_text(table)})
+    write_figures(run, out)
+    print(table)
+    print(f"wrote {out}/identification.json, comparison.md, fig8-10 PNGs; unit files "
+          f"{', '.join(report['unit_files'])} ({report['seconds']:.1f} s)")
+    return 0
+
+
+def cmd_rig_data(args: argparse.Namespace) -> int:
+    """Regenerate the stored POLVAD rig series (CSV)."""
+    from hemofmu.vad.rig import DATA, generate
+
+    for path in generate(Path(args.out) if args.out else DATA):
+        print(f"wrote {path}")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Simulate every scenario and write the report under the output folder."""
     from hemofmu.report import build_report
@@ -189,6 +220,16 @@ def parser() -> argparse.ArgumentParser:
     fitting.add_argument("--write", action="store_true",
                          help="store the fitted values in models/parameters/")
     fitting.set_defaults(func=cmd_fit_vad)
+    ident = sub.add_parser("identify-vad", help="identify the fuzzy ARX POLVAD model (method "
+                           "3) from rig or measured series; compare all methods")
+    ident.add_argument("--data", help="folder of series CSVs (default: the stored rig data)")
+    ident.add_argument("--out", default="out/identify_vad", help="output folder")
+    ident.add_argument("--write", action="store_true",
+                       help="write the unit files into the models folder (else into OUT/models)")
+    ident.set_defaults(func=cmd_identify_vad)
+    rig = sub.add_parser("rig-data", help="regenerate the simulated POLVAD rig series")
+    rig.add_argument("--out", help="folder (default: the package's vad/data)")
+    rig.set_defaults(func=cmd_rig_data)
     jac = sub.add_parser("jacobian", help="eigenvalues of the linearised DAE over one beat")
     jac.add_argument("scenario")
     jac.add_argument("--out", required=True)

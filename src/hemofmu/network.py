@@ -210,8 +210,9 @@ def flatten(netlist: Netlist) -> Dae:
     eliminated = ca.vertcat(*[torn.eliminated[j] for j in sorted(torn.eliminated)])
     eliminated_syms = ca.vertcat(*[z_all[j] for j in sorted(torn.eliminated)])
 
-    def resolve(expr: ca.SX) -> ca.SX:
-        return ca.substitute(connect_signals(expr), eliminated_syms, eliminated)
+    def resolve(expr: ca.SX) -> ca.SX:  # (SX also for an empty vertcat: a unit without ports)
+        return ca.substitute(ca.SX(connect_signals(expr)), ca.SX(eliminated_syms),
+                             ca.SX(eliminated))
 
     latches, m_prev, d_update = _latches(scopes, ca.vertcat(*[v.symbol for v in modes]),
                                          resolve, netlist.source)

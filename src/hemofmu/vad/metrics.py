@@ -25,14 +25,19 @@ def rmse(y: np.ndarray, y_model: np.ndarray) -> float:
     return float(np.sqrt(np.mean((y - y_model) ** 2)))
 
 
+def rises(t: np.ndarray, signal: np.ndarray, level: float) -> np.ndarray:
+    """Times (s) of the upward crossings of `level`, linearly interpolated."""
+    k = np.flatnonzero((signal[:-1] <= level) & (signal[1:] > level))
+    return t[k] + (level - signal[k]) / (signal[k + 1] - signal[k]) * (t[k + 1] - t[k])
+
+
 def beat_period(t: np.ndarray, driver_pressure: np.ndarray) -> float:
-    """The pump beat period (s): median interval between upward crossings of the driver
-    pressure through its mean."""
-    above = driver_pressure > driver_pressure.mean()
-    rising = np.flatnonzero(~above[:-1] & above[1:])
-    if len(rising) < 2:
+    """The pump beat period (s): mean interval between the first and the last upward
+    crossing of the driver pressure through its mean."""
+    crossings = rises(t, driver_pressure, float(driver_pressure.mean()))
+    if len(crossings) < 2:
         raise ValueError("fewer than two pump beats in the series")
-    return float(np.median(np.diff(t[rising])))
+    return float((crossings[-1] - crossings[0]) / (len(crossings) - 1))
 
 
 def scores(t: np.ndarray, y: np.ndarray, y_model: np.ndarray, period: float) -> dict[str, float]:

@@ -1,0 +1,137 @@
+"""The POLVAD identification experiment end to end (`hemofmu identify-vad`): load the
+series, split them, identify the fuzzy and single ARX models, run methods 1 and 2 on the
+same series, score every method by free run, write the unit files, table and figures.
+
+Split: the series sorted by set pressure difference; the lowest, the middle and the
+highest train (the paper's minimum, medium and maximum), the others verify. With fewer
+than four series there is nothing to verify on: an InputError.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hemofmu.components.fuzzy_arx import INPUTS
+from hemofmu.errors import InputError
+from hemofmu.vad.fuzzy_unit import write_unit
+from hemofmu.vad.identify import free_run, identify, search_structure
+from hemofmu.vad.measurements import Series, load_folder
+from hemofmu.vad.metrics import beat_period, scores
+from hemofmu.vad.physical import driver_setting, run_on_series
+from hemofmu.vad.rig import DATA
+
+METHOD_LABELS = {
+    "method1": "method 1 (elastance, fitted to method 2, IPOPT)",
+    "method2": "method 2 (pneumatic, modelling parameters)",
+    "global": "method 3: fuzzy ARX, global LS (paper)",
+    "local": "method 3: fuzzy ARX, local LS per rule",
+    "single": "single ARX (baseline)",
+}
+
+
+def split_series(series: list[Series], source: str) -> tuple[list[Series], list[Series]]:
+    """(training, verification) as the module docstring says."""
+    if len(series) < 4:
+        raise InputError(source, "-", f"{len(series)} series; need at least 4 (3 to train, "
+                         "1 or more to verify)")
+    chosen = {0, len(series) // 2, len(series) - 1}
+    return ([s for k, s in enumerate(series) if k in chosen],
+            [s for k, s in enumerate(series) if k not in chosen])
+
+
+def physical_flows(series: list[Series]) -> dict[str, dict[str, np.ndarray]]:
+    """Q_out of methods 1 and 2 (unit FMUs, modelling parameters) on every series."""
+    from hemofmu.vad_fit import unit_fmu
+
+    with tempfile.TemporaryDirectory(prefix="hemofmu-vad-") as scratch:
+        fmus = {"method1": unit_fmu("polvad_elastance", Path(scratch)),
+                "method2": unit_fmu("polvad", Path(scratch))}
+        return {method: {s.name: run_on_series(fmu, s, driver_setting(s)) for s in series}
+                for method, fmu in fmus.items()}
+
+
+def provenance(folder: Path, report: dict) -> list[str]:
+    """Header lines of the parameter file: data, split, structure, verification metrics."""
+    fuzzy = report["scores"]["global"]
+    where = "the stored rig data (hemofmu/vad/data)" if folder == DATA else str(folder)
+    lines = [f"The POLVAD's fuzzy ARX model (method 3), identified by `hemofmu identify-vad` "
+             f"from {where}: {', '.join(report['files'])}",
+             f"training series: {', '.join(report['training'])}; verification: "
+             f"{', '.join(report['verification'])}",
+             f"orders na = {report['structure']['na']}, nb = {report['structure']['nb']}; "
+             f"delays (samples) {report['structure']['delays']}; ridge {report['ridge']:g}; "
+             f"sample time {report['sample_time_s']:g} s"]
+    lines += [f"free-run {name}: fit {v['fit_percent']:.1f} %, VAF {v['vaf_percent']:.1f} %, "
+              f"RMSE {v['rmse_ml_s']:.1f} ml/s" for name, v in fuzzy.items()]
+    return lines
+
+
+def run_experiment(data: Path | None, out: Path, models: Path | None = None) -> dict:
+    """The whole experiment on the CSV folder `data` (default: the stored rig data); unit
+    files into `models` (default out/models), figures and report into `out`."""
+    started = time.perf_counter()
+    folder = data or DATA
+    series = load_folder(folder)
+    training, verification = split_series(series, str(folder))
+    structure, ridge, trials = search_structure(training)
+    identified = identify(training, structure, ridge)
+    flows = {method: {s.name: free_run(model, s) for s in series}
+             for method, model in identified.items()}
+    flows.update(physical_flows(series))
+    periods = {s.name: beat_period(s.t, s["P_pn"]) for s in series}
+    report = {
+        "data": str(folder), "files": [f"{s.name}.csv" for s in series],
+        "training": [s.name for s in training], "verification": [s.name for s in verification],
+        "sample_time_s": series[0].step,
+        "structure": {"na": structure.na, "nb": structure.nb,
+                      "delays": dict(zip(INPUTS, structure.delays, strict=True))},
+        "ridge": ridge, "search": trials,
+        "scores": {method: {s.name: scores(s.t, s["Q_out"], flows[method][s.name],
+                                           periods[s.name]) for s in series}
+                   for method in METHOD_LABELS},
+    }
+    target = models or out / "models"
+    for sub in ("units", "parameters"):
+        (target / sub).mkdir(parents=True, exist_ok=True)
+    report["unit_files"] = [str(p) for p in write_unit(
+        target, identified["global"], series[0].step, provenance(folder, report))]
+    report["seconds"] = time.perf_counter() - started
+    return {**report, "flows": flows, "series": series, "identified": identified}
+
+
+def mean_scores(report: dict, method: str, group: str) -> dict[str, float]:
+    """Scores of a method averaged over the training or the verification series."""
+    rows = [report["scores"][method][name] for name in report[group]]
+    return {key: float(np.mean([r[key] for r in rows])) for key in rows[0]}
+
+
+def comparison_table(report: dict) -> str:
+    """Markdown: every method's free-run fit, VAF, RMSE and stroke-volume error, mean over
+    training and over verification series."""
+    head = ("| method | train fit % | train VAF % | train RMSE ml/s | train SV err ml | "
+            "verif. fit % | verif. VAF % | verif. RMSE ml/s | verif. SV err ml |")
+    lines = [head, "|---" * 9 + "|"]
+    for method, label in METHOD_LABELS.items():
+        cells = []
+        for group in ("training", "verification"):
+            m = mean_scores(report, method, group)
+            cells += [f"{m['fit_percent']:.1f}", f"{m['vaf_percent']:.1f}",
+                      f"{m['rmse_ml_s']:.1f}", f"{m['stroke_volume_error_ml']:+.2f}"]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def per_series_table(report: dict) -> str:
+    """Markdown: free-run fit % of every method on every series."""
+    names = report["files"]
+    lines = ["| method | " + " | ".join(n.removesuffix(".csv") + (
+        " (train)" if n.removesuffix(".csv") in report["training"] else " (verif.)")
+        for n in names) + " |", "|---" * (len(names) + 1) + "|"]
+    for method, label in METHOD_LABELS.items():
+        fits = [report["scores"][method][n.removesuffix(".csv")]["fit_percent"] for n in names]
+        lines.append(f"| {label} | " + " | ".join(f"{f:.1f}" for f in fits) + " |")
+    return "\n".join(lines)

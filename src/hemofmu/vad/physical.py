@@ -1,0 +1,90 @@
+"""Methods 1 and 2 on measured series: the pump unit FMUs (models/units/polvad*.toml, the
+modelling parameter sets, not the rig's) fed the measured inlet and outlet pressures.
+
+Each unit's driver runs on its own clock, so it is put in phase with the rig's driver
+first: the unit runs SETTLE_BEATS beats on the series' mean pressures, its driver-pressure
+rise through mid-range is located in its last beat, and it runs on, still on the mean
+pressures, until its driver phase matches the measured one at the first sample; from then
+on the measured P_in and P_out, smoothed over SMOOTHING samples (a centred moving
+average: the unit's valves switch on pressure differences, and sample-to-sample noise at
+a closed valve can leave no consistent valve mode), are set at every sample and Q_out read.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.vad.measurements import Series
+from hemofmu.vad.metrics import beat_period, rises
+
+SETTLE_BEATS = 6
+SMOOTHING = 5  # samples
+
+
+def smoothed(signal: np.ndarray) -> np.ndarray:
+    """Centred moving average over SMOOTHING samples (the ends averaged over fewer)."""
+    window = np.ones(SMOOTHING)
+    return (np.convolve(signal, window, mode="same")
+            / np.convolve(np.ones_like(signal), window, mode="same"))
+
+
+@dataclass(frozen=True)
+class DriverSetting:
+    """The driver's settings read off a measured driver pressure (mmHg, 1, 1/min)."""
+
+    p_max: float
+    p_min: float
+    systole: float
+    rate: float
+
+    def values(self) -> dict[str, float]:
+        """As FMU parameter values."""
+        return {"P_max": self.p_max, "P_min": self.p_min, "SYS": self.systole,
+                "BPM": self.rate}
+
+
+def driver_setting(series: Series) -> DriverSetting:
+    """P_min as the 5th percentile of the driver pressure (its diastolic plateau), P_max =
+    P_min + dP (the set difference), rate from the driver-pressure beats, systole fraction
+    as the share of time the driver pressure is above mid-range."""
+    p_min = float(np.percentile(series["P_pn"], 5.0))
+    p_max = p_min + series.set_difference
+    above = series["P_pn"] > 0.5 * (p_max + p_min)
+    return DriverSetting(p_max, p_min, float(above.mean()),
+                         60.0 / beat_period(series.t, series["P_pn"]))
+
+
+def run_on_series(fmu: Path, series: Series, setting: DriverSetting) -> np.ndarray:
+    """Q_out (ml/s) of a pump unit driven by the measured P_in, P_out, in phase with the
+    measured driver (module docstring)."""
+    step, period = series.step, 60.0 / setting.rate
+    middle = 0.5 * (setting.p_max + setting.p_min)
+    means = {"P_in": float(series["P_in"].mean()), "P_out": float(series["P_out"].mean())}
+    runner = FmuRunner(fmu, start_values={**setting.values(), **means})
+    try:
+        t_last = (SETTLE_BEATS - 1) * period
+        runner.step_to(t_last)
+        grid = t_last + step * np.arange(round(period / step) + 1)
+        pressure = [runner.get(["P_pn"])[0]]
+        for t in grid[1:]:
+            runner.step_to(float(t))
+            pressure.append(runner.get(["P_pn"])[0])
+        model_rise = float(rises(grid, np.array(pressure), middle)[0]) - t_last
+        measured_rise = float(rises(series.t, series["P_pn"], middle)[0])
+        start = SETTLE_BEATS * period + (model_rise - measured_rise) % period
+        start += period * (start <= runner.time)
+        runner.step_to(start)
+        flow = np.empty(len(series.t))
+        p_in, p_out = smoothed(series["P_in"]), smoothed(series["P_out"])
+        for k in range(len(series.t)):
+            runner.set("P_in", float(p_in[k]))
+            runner.set("P_out", float(p_out[k]))
+            flow[k] = runner.get(["Q_out"])[0]
+            runner.step_to(start + (k + 1) * step)
+    finally:
+        runner.close()
+    return flow
