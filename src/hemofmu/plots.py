@@ -74,7 +74,7 @@ def plot_fig2(results: dict[str, Result], path: Path, beats: int = 3) -> None:
 
 
 def plot_pump(result: Result, path: Path, title: str, seconds: float = 3.0) -> None:
-    """The paper's Fig. 8 kind: pump output and input flow, chamber volume and driver pressure."""
+    """Modelled pump output and input flow, chamber volume and driver pressure."""
     end = result.t[-1]
     mask = result.t >= end - seconds
     t = result.t[mask] - (end - seconds)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
+from hemofmu.demo.vad_identification import identification_section
 from hemofmu.fig5 import fig5
 from hemofmu.outputs import write_outputs
 from hemofmu.plots import plot_fig2, plot_pump, plot_pv_loops
@@ -61,6 +62,7 @@ def build_report(out: Path) -> Path:
     fig5_table = fig5(runs["normal"].result, out)
     fit = fit_and_validate()
     control = pump_control_study()
+    identification = identification_section(out)
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the compiled kernel of its netlist (the FMU's Radau "
@@ -78,9 +80,10 @@ def build_report(out: Path) -> Path:
         "![Fig. 5: capillary-to-vein flow](fig5_coronary.png)", "",
         "![PV loops](pv_loops.png)", "",
         "## Assist device", "",
-        "POLVAD (method 2) in `lvad`: pump waveforms like the paper's Fig. 8, and the LV "
-        "unloaded (PV loop of `lhf` and `lvad`).", "",
-        "![Fig. 8: pump flows](fig8_pump.png)", "",
+        "POLVAD (method 2) in `lvad`: modelled pump flows, chamber volume and driver "
+        "pressure (the paper's Fig. 8 sets method 2 against measured flow: see the "
+        "identification section), and the LV unloaded (PV loop of `lhf` and `lvad`).", "",
+        "![Pump waveforms, lvad](fig8_pump.png)", "",
         "![LV unloading](pv_unloading.png)", "",
         "Method 1 (elastance chamber) fitted to method 2 with IPOPT "
         f"({fit['ipopt_status']}): Q_out RMS {fit['fit_rms_ml_s']:.1f} ml/s with the valve "
@@ -98,12 +101,13 @@ def build_report(out: Path) -> Path:
         "1 /min), each trial 25 s from one warm state and judged on its last 10 beats.", "",
         control_markdown(control), "",
         "![Pump controller](pump_control.png)", "",
+        identification,
     ])
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
         "pv_loops.png": lambda p: plot_pv_loops({n: r.result for n, r in runs.items()}, p),
         "fig8_pump.png": lambda p: plot_pump(runs["lvad"].result, p,
-                                             "POLVAD in lvad: output and input flow (Fig. 8)"),
+                                             "POLVAD in lvad: modelled output and input flow"),
         "pv_unloading.png": lambda p: plot_pv_loops(
             {n: runs[n].result for n in ("lhf", "lvad", "lvad_counter") if n in runs}, p),
         "vad_fit.png": lambda p: plot_fit(fit, p),

@@ -9,14 +9,17 @@ than four series there is nothing to verify on: an InputError.
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from hemofmu.components.fuzzy_arx import INPUTS
+from hemofmu.components.fuzzy_arx import INPUTS, ArxStructure
 from hemofmu.errors import InputError
+from hemofmu.fmu.kernel import kernel_of
+from hemofmu.fmu_simulate import parameter_values
+from hemofmu.model import load_model
+from hemofmu.scenarios import UNITS
 from hemofmu.vad.fuzzy_unit import write_unit
 from hemofmu.vad.identify import free_run, identify, search_structure
 from hemofmu.vad.measurements import Series, load_folder
@@ -45,13 +48,14 @@ def split_series(series: list[Series], source: str) -> tuple[list[Series], list[
 
 def physical_flows(series: list[Series]) -> dict[str, dict[str, np.ndarray]]:
     """Q_out of methods 1 and 2 (unit FMUs, modelling parameters) on every series."""
-    from hemofmu.vad_fit import unit_fmu
-
-    with tempfile.TemporaryDirectory(prefix="hemofmu-vad-") as scratch:
-        fmus = {"method1": unit_fmu("polvad_elastance", Path(scratch)),
-                "method2": unit_fmu("polvad", Path(scratch))}
-        return {method: {s.name: run_on_series(fmu, s, driver_setting(s)) for s in series}
-                for method, fmu in fmus.items()}
+    units = {"method1": load_model("polvad_elastance", folder=UNITS),
+             "method2": load_model("polvad", folder=UNITS)}
+    flows = {}
+    for method, unit in units.items():
+        fmu, values = kernel_of(unit), parameter_values(unit)
+        flows[method] = {s.name: run_on_series(fmu, s, driver_setting(s), values)
+                         for s in series}
+    return flows
 
 
 def provenance(folder: Path, report: dict) -> list[str]:
@@ -70,14 +74,16 @@ def provenance(folder: Path, report: dict) -> list[str]:
     return lines
 
 
-def run_experiment(data: Path | None, out: Path, models: Path | None = None) -> dict:
+def run_experiment(data: Path | None, out: Path, models: Path | None = None,
+                   stored: tuple[ArxStructure, float] | None = None) -> dict:
     """The whole experiment on the CSV folder `data` (default: the stored rig data); unit
-    files into `models` (default out/models), figures and report into `out`."""
+    files into `models` (default out/models). `stored` (structure, ridge) skips the
+    structure search (the demo's shortcut: the search's outcome stored with the unit)."""
     started = time.perf_counter()
     folder = data or DATA
     series = load_folder(folder)
     training, verification = split_series(series, str(folder))
-    structure, ridge, trials = search_structure(training)
+    structure, ridge, trials = (*stored, []) if stored else search_structure(training)
     identified = identify(training, structure, ridge)
     flows = {method: {s.name: free_run(model, s) for s in series}
              for method, model in identified.items()}
@@ -97,8 +103,13 @@ def run_experiment(data: Path | None, out: Path, models: Path | None = None) -> 
     target = models or out / "models"
     for sub in ("units", "parameters"):
         (target / sub).mkdir(parents=True, exist_ok=True)
+    facts = {key: report[key] for key in ("files", "training", "verification", "ridge")}
+    facts["structure"] = {"na": structure.na, "nb": structure.nb,
+                          **{f"delay_{k}": v for k, v in report["structure"]["delays"].items()}}
+    facts["verification_fit_percent"] = {name: round(report["scores"]["global"][name][
+        "fit_percent"], 2) for name in report["verification"]}
     report["unit_files"] = [str(p) for p in write_unit(
-        target, identified["global"], series[0].step, provenance(folder, report))]
+        target, identified["global"], series[0].step, provenance(folder, report), facts)]
     report["seconds"] = time.perf_counter() - started
     return {**report, "flows": flows, "series": series, "identified": identified}
 

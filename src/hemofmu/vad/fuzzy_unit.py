@@ -4,6 +4,7 @@ provenance), which `hemofmu build-fmu polvad_fuzzy` compiles like every other un
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,8 @@ from hemofmu.components.fuzzy_arx import INPUTS, RULES, SET_PARAMETERS, ArxStruc
 from hemofmu.fmu_simulate import FmuRunner
 from hemofmu.model import Model, load_model
 from hemofmu.netlist import load_netlist
-from hemofmu.scenarios import UNITS
+from hemofmu.parameters import read_toml
+from hemofmu.scenarios import UNITS, models_root
 from hemofmu.vad.identify import ArxModel, parameter_values
 from hemofmu.vad.measurements import Series
 
@@ -48,9 +50,21 @@ def unit_text() -> str:
         f'netlist = "{NETLIST}"', f'parameters = ["{PARAMETERS}"]', ""])
 
 
-def parameter_text(model: ArxModel, sample_time: float, provenance: list[str]) -> str:
+def identification_table(facts: dict) -> list[str]:
+    """The `[identification]` table of the parameter file: how the values were found, as
+    data (read back by `stored_identification`)."""
+    lines = ["[identification]"]
+    for key, value in facts.items():
+        text = json.dumps(value) if not isinstance(value, dict) else "{ " + ", ".join(
+            f"{k} = {json.dumps(v)}" for k, v in value.items()) + " }"
+        lines.append(f"{key} = {text}")
+    return lines
+
+
+def parameter_text(model: ArxModel, sample_time: float, provenance: list[str],
+                   facts: dict) -> str:
     """models/parameters/POLVAD_fuzzy.toml: every coefficient with its unit; `provenance`
-    (data files, orders, delays, metrics) as the header and the entries' source."""
+    (data files, orders, delays, metrics) as the header, `facts` as [identification]."""
     source = "hemofmu identify-vad (" + model.method + " least squares); see the header"
     units = {**SET_UNITS, **{f"R{r}.{name}": unit for r in range(len(RULES))
                              for name, unit in model.structure.coefficients}}
@@ -62,16 +76,16 @@ def parameter_text(model: ArxModel, sample_time: float, provenance: list[str]) -
         what = "fuzzy set" if name in SET_PARAMETERS else source
         lines.append(f'"{name}" = {{ value = {value!r}, unit = "{units[name]}", '
                      f'source = "{what}" }}')
-    return "\n".join(lines) + "\n"
+    return "\n".join([*lines, "", *identification_table(facts)]) + "\n"
 
 
 def write_unit(models: Path, model: ArxModel, sample_time: float,
-               provenance: list[str]) -> list[Path]:
+               provenance: list[str], facts: dict) -> list[Path]:
     """Write the netlist, the unit and the parameter set into the models folder."""
     files = {models / f"{NETLIST}.toml": netlist_text(model.structure),
              models / "units" / f"{UNIT}.toml": unit_text(),
-             models / "parameters" / f"{PARAMETERS}.toml": parameter_text(model, sample_time,
-                                                                          provenance)}
+             models / "parameters" / f"{PARAMETERS}.toml": parameter_text(
+                 model, sample_time, provenance, facts)}
     for path, text in files.items():
         path.write_text(text)
     return list(files)
@@ -89,6 +103,12 @@ def stored_model(root: Path | None = None) -> tuple[Model, ArxModel]:
     value = {name: unit.value(f"fuzzy.{name}") for name in (*SET_PARAMETERS, *names)}
     return unit, ArxModel(structure, np.array([value[n] for n in SET_PARAMETERS]),
                           np.array([value[n] for n in names]), "global")
+
+
+def stored_identification(root: Path | None = None) -> dict:
+    """The `[identification]` table of the stored parameter set."""
+    return read_toml((root or models_root()) / "parameters" / f"{PARAMETERS}.toml")[
+        "identification"]
 
 
 def fmu_free_run(fmu: Path, series: Series, start_values: dict[str, float]) -> np.ndarray:

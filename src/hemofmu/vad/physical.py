@@ -58,13 +58,14 @@ def driver_setting(series: Series) -> DriverSetting:
                          60.0 / beat_period(series.t, series["P_pn"]))
 
 
-def run_on_series(fmu: Path, series: Series, setting: DriverSetting) -> np.ndarray:
-    """Q_out (ml/s) of a pump unit driven by the measured P_in, P_out, in phase with the
-    measured driver (module docstring)."""
+def run_on_series(fmu: Path, series: Series, setting: DriverSetting,
+                  parameters: dict[str, float]) -> np.ndarray:
+    """Q_out (ml/s) of a pump unit's FMU (its `parameters` by FMI name) driven by the
+    measured P_in, P_out, in phase with the measured driver (module docstring)."""
     step, period = series.step, 60.0 / setting.rate
     middle = 0.5 * (setting.p_max + setting.p_min)
     means = {"P_in": float(series["P_in"].mean()), "P_out": float(series["P_out"].mean())}
-    runner = FmuRunner(fmu, start_values={**setting.values(), **means})
+    runner = FmuRunner(fmu, start_values={**parameters, **setting.values(), **means})
     try:
         t_last = (SETTLE_BEATS - 1) * period
         runner.step_to(t_last)
