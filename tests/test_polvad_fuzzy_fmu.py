@@ -6,13 +6,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.fmu_simulate import parameter_values
 from hemofmu.vad.fuzzy_unit import fmu_free_run, stored_model
-from hemofmu.vad.identify import free_run
+from hemofmu.vad.identify import decimated, free_run
 from hemofmu.vad.measurements import Series, load_series
 from hemofmu.vad.rig import DATA
 
@@ -23,9 +24,10 @@ def test_fuzzy_fmu_validates_and_equals_the_python_free_run() -> None:
     unit, model = stored_model()
     fmu = kernel_of(unit, ("cs", "me"))
     assert not validate_fmu(str(fmu))
-    full = load_series(DATA / "dP215.csv")
+    full = decimated(load_series(DATA / "dP215.csv"), model.factor)
     rows = full.t < SECONDS
     series = Series(full.name, full.t[rows], {k: v[rows] for k, v in full.signals.items()})
+    assert series.step == pytest.approx(unit.value("fuzzy.sample_time"))
     q_fmu = fmu_free_run(fmu, series, parameter_values(unit))
     q_python = free_run(model, series, np.zeros(len(model.structure.history)))
     assert np.max(np.abs(q_fmu - q_python)) <= 1e-9

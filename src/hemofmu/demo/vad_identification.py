@@ -8,6 +8,7 @@ from hemofmu.components.fuzzy_arx import INPUTS, ArxStructure
 from hemofmu.vad.experiment import comparison_table, per_series_table, run_experiment
 from hemofmu.vad.figures import write_figures
 from hemofmu.vad.fuzzy_unit import stored_identification
+from hemofmu.vad.identify import Setup
 
 
 def identification_section(out: Path) -> str:
@@ -16,7 +17,8 @@ def identification_section(out: Path) -> str:
     facts = stored_identification()
     s = facts["structure"]
     structure = ArxStructure(s["na"], s["nb"], tuple(s[f"delay_{n}"] for n in INPUTS))
-    run = run_experiment(None, out / "identify_vad", stored=(structure, facts["ridge"]))
+    setup = Setup(structure, facts["factor"], facts["ridge"])
+    run = run_experiment(None, out / "identify_vad", stored=setup)
     write_figures(run, out)
     return "\n".join([
         "## POLVAD identification: the fuzzy model (method 3, paper Eqs. 20-22)", "",
@@ -26,8 +28,9 @@ def identification_section(out: Path) -> str:
         f"{', '.join(run['training'])}, verification on {', '.join(run['verification'])}. "
         f"Fuzzy ARX with na = {structure.na}, nb = {structure.nb}, delays "
         f"{dict(zip(INPUTS, structure.delays, strict=True))} samples at "
-        f"{run['sample_time_s'] * 1e3:g} ms (structure from `hemofmu identify-vad`'s "
-        "search). Every model scored by free run (fed its own past Q_out); methods 1 and 2 "
+        f"{run['sample_time_s'] * 1e3:g} ms (block means of {run['factor']} samples), ridge "
+        f"{setup.ridge:g} (structure from `hemofmu identify-vad`'s search). Every model "
+        "scored by free run (fed its own past Q_out) against the data at 2 ms; methods 1 and 2 "
         "are the unit FMUs with the modelling parameters, fed the measured P_in, P_out.", "",
         comparison_table(run), "", "Free-run fit % per series:", "", per_series_table(run), "",
         "![Fig. 8: method 2 against the rig](fig8_method2.png)", "",

@@ -14,14 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hemofmu.components.fuzzy_arx import INPUTS, ArxStructure
+from hemofmu.components.fuzzy_arx import INPUTS
 from hemofmu.errors import InputError
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.fmu_simulate import parameter_values
 from hemofmu.model import load_model
 from hemofmu.scenarios import UNITS
 from hemofmu.vad.fuzzy_unit import write_unit
-from hemofmu.vad.identify import free_run, identify, search_structure
+from hemofmu.vad.identify import Setup, identify, search_structure, simulate
 from hemofmu.vad.measurements import Series, load_folder
 from hemofmu.vad.metrics import beat_period, scores
 from hemofmu.vad.physical import driver_setting, run_on_series
@@ -68,34 +68,36 @@ def provenance(folder: Path, report: dict) -> list[str]:
              f"{', '.join(report['verification'])}",
              f"orders na = {report['structure']['na']}, nb = {report['structure']['nb']}; "
              f"delays (samples) {report['structure']['delays']}; ridge {report['ridge']:g}; "
-             f"sample time {report['sample_time_s']:g} s"]
+             f"sample time {report['sample_time_s']:g} s (block means of {report['factor']} "
+             "data samples)"]
     lines += [f"free-run {name}: fit {v['fit_percent']:.1f} %, VAF {v['vaf_percent']:.1f} %, "
               f"RMSE {v['rmse_ml_s']:.1f} ml/s" for name, v in fuzzy.items()]
     return lines
 
 
 def run_experiment(data: Path | None, out: Path, models: Path | None = None,
-                   stored: tuple[ArxStructure, float] | None = None) -> dict:
+                   stored: Setup | None = None) -> dict:
     """The whole experiment on the CSV folder `data` (default: the stored rig data); unit
-    files into `models` (default out/models). `stored` (structure, ridge) skips the
-    structure search (the demo's shortcut: the search's outcome stored with the unit)."""
+    files into `models` (default out/models). A `stored` setup skips the search (the
+    demo's shortcut: the search's outcome stored with the unit)."""
     started = time.perf_counter()
     folder = data or DATA
     series = load_folder(folder)
     training, verification = split_series(series, str(folder))
-    structure, ridge, trials = (*stored, []) if stored else search_structure(training)
-    identified = identify(training, structure, ridge)
-    flows = {method: {s.name: free_run(model, s) for s in series}
+    setup, trials = (stored, []) if stored else search_structure(training)
+    structure = setup.structure
+    identified = identify(training, setup)
+    flows = {method: {s.name: simulate(model, s) for s in series}
              for method, model in identified.items()}
     flows.update(physical_flows(series))
     periods = {s.name: beat_period(s.t, s["P_pn"]) for s in series}
     report = {
         "data": str(folder), "files": [f"{s.name}.csv" for s in series],
         "training": [s.name for s in training], "verification": [s.name for s in verification],
-        "sample_time_s": series[0].step,
+        "sample_time_s": setup.factor * series[0].step, "factor": setup.factor,
         "structure": {"na": structure.na, "nb": structure.nb,
                       "delays": dict(zip(INPUTS, structure.delays, strict=True))},
-        "ridge": ridge, "search": trials,
+        "ridge": setup.ridge, "search": trials,
         "scores": {method: {s.name: scores(s.t, s["Q_out"], flows[method][s.name],
                                            periods[s.name]) for s in series}
                    for method in METHOD_LABELS},
@@ -103,13 +105,15 @@ def run_experiment(data: Path | None, out: Path, models: Path | None = None,
     target = models or out / "models"
     for sub in ("units", "parameters"):
         (target / sub).mkdir(parents=True, exist_ok=True)
-    facts = {key: report[key] for key in ("files", "training", "verification", "ridge")}
+    facts = {key: report[key] for key in ("files", "training", "verification", "factor",
+                                          "ridge")}
     facts["structure"] = {"na": structure.na, "nb": structure.nb,
                           **{f"delay_{k}": v for k, v in report["structure"]["delays"].items()}}
     facts["verification_fit_percent"] = {name: round(report["scores"]["global"][name][
         "fit_percent"], 2) for name in report["verification"]}
     report["unit_files"] = [str(p) for p in write_unit(
-        target, identified["global"], series[0].step, provenance(folder, report), facts)]
+        target, identified["global"], report["sample_time_s"], provenance(folder, report),
+        facts)]
     report["seconds"] = time.perf_counter() - started
     return {**report, "flows": flows, "series": series, "identified": identified}
 

@@ -101,8 +101,9 @@ def stored_model(root: Path | None = None) -> tuple[Model, ArxModel]:
                              tuple(round(options[f"delay_{name}"]) for name in INPUTS))
     names = [f"R{r}.{name}" for r in range(len(RULES)) for name, _ in structure.coefficients]
     value = {name: unit.value(f"fuzzy.{name}") for name in (*SET_PARAMETERS, *names)}
+    factor = int(stored_identification(root)["factor"])
     return unit, ArxModel(structure, np.array([value[n] for n in SET_PARAMETERS]),
-                          np.array([value[n] for n in names]), "global")
+                          np.array([value[n] for n in names]), "global", factor)
 
 
 def stored_identification(root: Path | None = None) -> dict:

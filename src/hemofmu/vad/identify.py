@@ -10,16 +10,22 @@ arranges measured samples, solves least squares (numpy) and simulates free-runni
   its own weighted least squares (weights w_r). `single`: one ARX model for all data.
 - Free run (the score): the CasADi step function accumulated over the series, fed its
   own past Q_out from the measured history at the first sample on.
-- Structure search (training series only): each training series is split at
-  ESTIMATION_SHARE; the coefficients are estimated on the first parts and the structure
-  scored by the mean free-run fit % on the second parts. Coordinate search from
-  START: na, nb and each input's delay in turn over its CANDIDATES, keeping a change only
-  if it raises the score, until a full pass changes nothing (at most PASSES passes);
-  then the ridge (least_squares) among RIDGES, 0 being the paper's plain least squares.
+- Sampling step: the model runs at Δ = factor x the data's step, on block means of the
+  data over `factor` samples (an anti-aliasing average: at 2 ms the output noise biases
+  the ARX coefficients, whose poles sit close to 1); its output is held over each block
+  and scored against the data at the data's own step.
+- Search (training series only): each training series is split at ESTIMATION_SHARE; the
+  coefficients are estimated on the first parts and a setup scored by the mean free-run
+  fit % on the second parts. For each factor of FACTORS a coordinate search from START
+  with ridge 0 (the paper's plain least squares): na, nb, each input's delay over its
+  CANDIDATES and the ridge (solve_normal) over RIDGES in turn, keeping a change only if
+  it raises the score, until a full pass changes nothing (at most PASSES passes); the
+  best setup of all factors wins.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import cache
 
@@ -43,7 +49,8 @@ from hemofmu.vad.metrics import fit_percent
 START = ArxStructure(3, 3, (0, 0, 0, 0))
 CANDIDATES = {"na": (2, 3, 4), "nb": (2, 3, 4), "delay": (0, 1, 2)}
 PASSES = 2
-RIDGES = (0.0, 1e-3, 1e-2)  # pull of the fuzzy coefficients towards the single ARX
+RIDGES = (0.0, 1e-2, 1.0, 100.0)  # pull of the fuzzy coefficients towards the single ARX
+FACTORS = (1, 2, 5)  # candidate sampling steps, in samples of the data
 ESTIMATION_SHARE = 2.0 / 3.0
 Q_BACKWARD = -10.0  # ml/s: fully backward flow (valve closing) at and below
 Q_FORWARD = 20.0  # ml/s: fully forward flow (ejection) at and above
@@ -60,6 +67,7 @@ class ArxModel:
     sets: np.ndarray
     theta: np.ndarray
     method: str
+    factor: int = 1  # the model's sampling step in samples of the data
 
 
 def fuzzy_sets(training: list[Series]) -> np.ndarray:
@@ -139,7 +147,7 @@ def weighted_gram(phi: np.ndarray, weights: np.ndarray, y: np.ndarray
 
 
 def estimate(parts: list[tuple[Series, slice]], structure: ArxStructure, sets: np.ndarray,
-             method: str, ridge: float = 0.0) -> ArxModel:
+             method: str, ridge: float = 0.0, factor: int = 1) -> ArxModel:
     """Least-squares coefficients of `method` (module docstring) on the given samples; the
     fuzzy ones pulled towards the single ARX model by `ridge` (see solve_normal)."""
     phi, weights, y = (np.concatenate(a) for a in zip(
@@ -155,7 +163,7 @@ def estimate(parts: list[tuple[Series, slice]], structure: ArxStructure, sets: n
         theta = np.tile(single, len(RULES))
     else:
         raise ValueError(f"unknown estimation method {method!r}; choose {', '.join(METHODS)}")
-    return ArxModel(structure, sets, theta, method)
+    return ArxModel(structure, sets, theta, method, factor)
 
 
 @cache
@@ -191,64 +199,96 @@ def split(series: Series, share: float) -> tuple[Series, Series]:
     return part(slice(0, cut)), part(slice(cut, None))
 
 
-def structure_score(structure: ArxStructure, training: list[Series], sets: np.ndarray,
-                    method: str, ridge: float = 0.0) -> float:
-    """Mean free-run fit % on the held-back parts of the training series."""
+def decimated(series: Series, factor: int) -> Series:
+    """Block means over `factor` samples (an anti-aliasing average), at the blocks' start
+    times: the series at the model's sampling step factor x Δ."""
+    if factor == 1:
+        return series
+    count = len(series.t) // factor * factor
+    return Series(series.name, series.t[:count:factor],
+                  {k: v[:count].reshape(-1, factor).mean(axis=1)
+                   for k, v in series.signals.items()})
+
+
+def simulate(model: ArxModel, series: Series) -> np.ndarray:
+    """Q_out (ml/s) free-running at the model's step over a series at the data's step: each
+    block's value held over its samples (the last, incomplete block holds the one before)."""
+    y = np.repeat(free_run(model, decimated(series, model.factor)), model.factor)
+    return np.concatenate([y, np.full(len(series.t) - len(y), y[-1])])
+
+
+@dataclass(frozen=True)
+class Setup:
+    """One point of the search: structure, sampling factor and ridge."""
+
+    structure: ArxStructure
+    factor: int
+    ridge: float
+
+
+def setup_score(setup: Setup, training: list[Series], sets: np.ndarray, method: str) -> float:
+    """Mean free-run fit % on the held-back parts of the training series (data's step)."""
     halves = [split(s, ESTIMATION_SHARE) for s in training]
-    model = estimate([(first, slice(None)) for first, _ in halves], structure, sets, method,
-                     ridge)
-    fits = [fit_percent(second["Q_out"], free_run(model, second)) for _, second in halves]
+    model = estimate([(decimated(first, setup.factor), slice(None)) for first, _ in halves],
+                     setup.structure, sets, method, setup.ridge, setup.factor)
+    fits = [fit_percent(second["Q_out"], simulate(model, second)) for _, second in halves]
     return float(np.mean(fits)) if np.all(np.isfinite(fits)) else -np.inf
 
 
-def neighbours(structure: ArxStructure) -> list[list[ArxStructure]]:
-    """The coordinate lines of the search through `structure`: na, nb, each delay."""
+def neighbours(setup: Setup) -> list[list[Setup]]:
+    """The coordinate lines of the search through `setup`: na, nb, each delay, ridge."""
+    structure = setup.structure
     lines = [[replace(structure, na=v) for v in CANDIDATES["na"]],
              [replace(structure, nb=v) for v in CANDIDATES["nb"]]]
     for j in range(len(INPUTS)):
         lines.append([replace(structure, delays=(*structure.delays[:j], v,
                                                  *structure.delays[j + 1:]))
                       for v in CANDIDATES["delay"]])
-    return lines
+    return ([[replace(setup, structure=s) for s in line] for line in lines]
+            + [[replace(setup, ridge=r) for r in RIDGES]])
 
 
-@threadpool_limits.wrap(limits=1)
-def search_structure(training: list[Series], method: str = "global"
-                     ) -> tuple[ArxStructure, float, list[dict]]:
-    """The search of the module docstring; (best structure, ridge, every trial)."""
-    sets = fuzzy_sets(training)
-    scores: dict[ArxStructure, float] = {}
-    def score(s: ArxStructure) -> float:
-        if s not in scores:
-            scores[s] = structure_score(s, training, sets, method)
-        return scores[s]
-
-    best = START
+def coordinate_search(start: Setup, score: Callable[[Setup], float]) -> Setup:
+    """Coordinate search from `start` (module docstring)."""
+    best = start
     for _ in range(PASSES):
         before = best
         for line in neighbours(best):
-            candidate = max(line, key=lambda s: (score(s), -len(s.coefficients)))
+            candidate = max(line, key=lambda s: (score(s), -len(s.structure.coefficients),
+                                                 -s.ridge))
             if score(candidate) > score(best):
                 best = candidate
         if best == before:
             break
-    ridges = {ridge: structure_score(best, training, sets, method, ridge) if ridge else
-              score(best) for ridge in RIDGES}
-    trials = [{"na": s.na, "nb": s.nb, "delays": dict(zip(INPUTS, s.delays, strict=True)),
-               "ridge": 0.0, "fit_percent": v} for s, v in scores.items()]
-    trials += [{"na": best.na, "nb": best.nb, "delays": dict(zip(INPUTS, best.delays,
-                                                                strict=True)),
-                "ridge": ridge, "fit_percent": v} for ridge, v in ridges.items() if ridge]
-    return best, max(ridges, key=ridges.get), trials
+    return best
 
 
 @threadpool_limits.wrap(limits=1)
-def identify(training: list[Series], structure: ArxStructure, ridge: float
-             ) -> dict[str, ArxModel]:
-    """The three estimates (METHODS) of `structure` on the whole training series."""
+def search_structure(training: list[Series], method: str = "global"
+                     ) -> tuple[Setup, list[dict]]:
+    """The search of the module docstring; (best setup, every trial)."""
     sets = fuzzy_sets(training)
-    parts = [(s, slice(None)) for s in training]
-    return {method: estimate(parts, structure, sets, method, ridge) for method in METHODS}
+    scores: dict[Setup, float] = {}
+    def score(s: Setup) -> float:
+        if s not in scores:
+            scores[s] = setup_score(s, training, sets, method)
+        return scores[s]
+
+    best = max((coordinate_search(Setup(START, factor, 0.0), score) for factor in FACTORS),
+               key=score)
+    trials = [{"factor": s.factor, "na": s.structure.na, "nb": s.structure.nb,
+               "delays": dict(zip(INPUTS, s.structure.delays, strict=True)),
+               "ridge": s.ridge, "fit_percent": v} for s, v in scores.items()]
+    return best, trials
+
+
+@threadpool_limits.wrap(limits=1)
+def identify(training: list[Series], setup: Setup) -> dict[str, ArxModel]:
+    """The three estimates (METHODS) of a setup on the whole training series."""
+    sets = fuzzy_sets(training)
+    parts = [(decimated(s, setup.factor), slice(None)) for s in training]
+    return {method: estimate(parts, setup.structure, sets, method, setup.ridge, setup.factor)
+            for method in METHODS}
 
 
 def parameter_values(model: ArxModel) -> dict[str, float]:
