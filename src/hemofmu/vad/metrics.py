@@ -10,7 +10,9 @@ def fit_percent(y: np.ndarray, y_model: np.ndarray) -> float:
     """100 (1 - ||y - ŷ|| / ||y - mean(y)||); -inf for a diverged (non-finite) model."""
     if not np.all(np.isfinite(y_model)):
         return -np.inf
-    return float(100.0 * (1.0 - np.linalg.norm(y - y_model) / np.linalg.norm(y - y.mean())))
+    with np.errstate(over="ignore"):  # a diverging free run: a huge but finite error
+        error = np.linalg.norm(y - y_model)
+    return float(100.0 * (1.0 - error / np.linalg.norm(y - y.mean())))
 
 
 def vaf_percent(y: np.ndarray, y_model: np.ndarray) -> float:
