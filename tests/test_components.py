@@ -11,6 +11,7 @@ import pytest
 from hemofmu.components import REGISTRY
 from hemofmu.components.base import Component, Scope
 from hemofmu.components.coronary import CoronaryCirculation
+from hemofmu.components.fuzzy_arx import FuzzyArxFlow
 from hemofmu.components.heart import Pacemaker, Ventricle
 from hemofmu.components.pump_monitor import PumpBeatMonitor
 from hemofmu.components.vad import (
@@ -61,7 +62,7 @@ def param_values(params: dict[str, ca.SX], **values: float) -> list[tuple[ca.SX,
 def test_registry_names_every_component_class() -> None:
     classes = (Compliance, Atrium, Resistor, Inertance, Valve, Ventricle, Pacemaker,
                PressureSource, FlowSource, CoronaryCirculation, PneumaticDriver, SynchronizedDriver,
-               PneumaticChamber, ElastanceChamber, CannulaValve, PumpBeatMonitor)
+               PneumaticChamber, ElastanceChamber, CannulaValve, PumpBeatMonitor, FuzzyArxFlow)
     expected = {cls.__name__: cls for cls in classes}
     assert expected == REGISTRY
 

@@ -70,8 +70,8 @@ def parameter_text(model: ArxModel, sample_time: float, provenance: list[str],
                              for name, unit in model.structure.coefficients}}
     lines = [f"# {line}" for line in provenance]
     lines += [f'title = "{PARAMETERS}"', "", "[values.fuzzy]",
-              f'sample_time = {{ value = {sample_time!r}, unit = "s", source = "sampling '
-              'step of the identification data" }']
+              f'sample_time = {{ value = {sample_time!r}, unit = "s", source = "the '
+              'model\'s sampling step (the search\'s, block means of the data)" }']
     for name, value in parameter_values(model).items():
         what = "fuzzy set" if name in SET_PARAMETERS else source
         lines.append(f'"{name}" = {{ value = {value!r}, unit = "{units[name]}", '
