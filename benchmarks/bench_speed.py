@@ -4,7 +4,9 @@ Figures are simulated seconds per wall second (x real time) of the `normal` scen
 the kernel of `lvad`, the same loop with the POLVAD; the kernels at their default fixed
 2 ms steps and with error control on (steps 1e-5 to 10 ms), with their solver counters), each
 the median of several repeats (min and max reported, so the noise of a shared machine is
-visible), plus the ratios between them, the FMU build time and the memory of one instance.
+visible), plus the ratios between them, the FMU build time and the memory of one instance,
+and the accuracy of both kernel settings against IDAS at rtol 1e-9 (beat indices, states at
+a beat start).
 
     python benchmarks/bench_speed.py [--out benchmarks/results] [--repeats 5]
 """
@@ -22,17 +24,22 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import svzerod
 from fmpy import simulate_fmu
 
 from hemofmu.codegen.build import build_fmu, scenario_spec
-from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.fmu.kernel import kernel_of
+from hemofmu.fmu_simulate import FmuRunner, parameter_values
 from hemofmu.model import load_model
+from hemofmu.output.locked import NOT_LOCKED
+from hemofmu.runner import run_scenario
 from hemofmu.simulate import Experiment, simulate
 
 SVZEROD_CASES = Path(__file__).resolve().parents[2] / "shared" / "data" / "svzerod"
 SIMULATED = 60.0  # s of the normal scenario per timing
 ADAPTIVE = {"solver.step_min": 1e-5, "solver.step_max": 1e-2}
+ACCURACY_SECONDS = 8.0  # 10 beats at 75 bpm: ends on a beat start
 COUNTERS = ("solver.steps", "solver.newton_iterations", "solver.factorizations",
             "solver.mode_switches")
 
@@ -111,6 +118,49 @@ def svzerod_job(case: str, points_per_cycle: int) -> Job:
     return lambda: stopwatch(work)
 
 
+def index_deviation(name: str, settings: dict[str, float]) -> dict[str, float | str]:
+    """Largest relative deviation of the kernel's beat indices (last beat of
+    ACCURACY_SECONDS s of scenario `name`) from the IDAS reference's at rtol 1e-9."""
+    items = tuple(f"{key}={value}" for key, value in settings.items())
+    kernel = run_scenario(name, ACCURACY_SECONDS, show_progress=False, solver="kernel",
+                          settings=items).summary
+    reference = run_scenario(name, ACCURACY_SECONDS, show_progress=False,
+                             solver="reference").summary
+    worst, where, drift = 0.0, "", {}
+    for key, expected in reference.items():
+        if key in NOT_LOCKED or isinstance(expected, bool | str):
+            continue
+        if key.endswith("_drift_ml"):  # conservation check near 0: compared absolutely
+            drift[key] = abs(kernel[key] - expected)
+            continue
+        deviation = abs(kernel[key] - expected) / max(abs(expected), 1e-12)
+        if deviation > worst:
+            worst, where = deviation, key
+    return {"max_relative_index_deviation": worst, "at": where,
+            "drift_difference_ml": drift}
+
+
+def beat_start_error(name: str, settings: dict[str, float]) -> float:
+    """Largest state error |x - x_ref| / (1 + |x_ref|) of the kernel after ACCURACY_SECONDS
+    s (a beat start) of one fmi2DoStep, against IDAS at rtol 1e-9."""
+    model = load_model(name)
+    reference = simulate(model, Experiment(duration=ACCURACY_SECONDS, until_periodic=False))
+    expected = np.array([reference.signals[x][-1] for x in model.dae.x_names])
+    runner = FmuRunner(kernel_of(model), start_values={**parameter_values(model), **settings})
+    runner.step_to(ACCURACY_SECONDS)
+    states = runner.get(model.dae.x_names)
+    runner.close()
+    return float(np.max(np.abs(states - expected) / (1.0 + np.abs(expected))))
+
+
+def accuracy(settings: dict[str, float]) -> dict[str, dict]:
+    """Beat indices and beat-start states of `normal` and `lvad` against IDAS (targets:
+    indices within 0.1 %, states within 1e-5 relative)."""
+    return {name: {**index_deviation(name, settings),
+                   "beat_start_state_error": beat_start_error(name, settings)}
+            for name in ("normal", "lvad")}
+
+
 def rss_kib() -> int:
     """Resident set size of this process (KiB)."""
     for line in Path("/proc/self/status").read_text().splitlines():
@@ -161,6 +211,7 @@ def main() -> None:
                     "lvad": kernel_counters(lvad),
                     "lvad_adaptive": kernel_counters(lvad, ADAPTIVE)}
         memory = instance_memory(fmu)
+    errors = {"fixed_2ms": accuracy({}), "adaptive": accuracy(ADAPTIVE)}
     kernel = figures["kernel_one_dostep_60s"]["x_real_time"]
     ratios = {f"kernel_over_{key}": kernel / value["x_real_time"]
               for key, value in figures.items() if not key.startswith("kernel_")}
@@ -174,6 +225,8 @@ def main() -> None:
               "scenario": "normal", "simulated_seconds_per_timing": SIMULATED,
               "fmu_build_seconds": build_seconds, "speed": figures, "ratios": ratios,
               "solver_counters": counters,
+              "accuracy_against_idas_rtol_1e-9": {"simulated_seconds": ACCURACY_SECONDS,
+                                                  **errors},
               "memory": memory}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -38,10 +38,11 @@ typedef struct {
     double lu_m[HM_ARR(HM_NM)];
     double lu[HM_NW * HM_NW];
     int piv[HM_NW];
-    /* nonzero pattern of the factors, column by column (the stage Jacobian is sparse):
-     * rows below the diagonal of L and above the diagonal of U */
+    /* the factors' nonzeros, column by column (the stage Jacobian is sparse): rows and
+     * values below the diagonal of L and above the diagonal of U, 1 / the diagonal of U */
     int l_start[HM_NW + 1], l_row[HM_NW * HM_NW];
     int u_start[HM_NW + 1], u_row[HM_NW * HM_NW];
+    double l_val[HM_NW * HM_NW], u_val[HM_NW * HM_NW], inv_diag[HM_NW];
     int prev_valid;       /* the last step's collocation polynomial can predict the next */
     double prev_h;
     double prev_start[HM_ARR(HM_NX + HM_NZ)];

@@ -29,17 +29,21 @@ typedef char hm_two_stages[HM_NSTAGE == 2 ? 1 : -1];
 /* ---- LU with partial pivoting, column-major, skipping the zeros of sparse matrices ---- */
 typedef struct {
     int *l_start, *l_row, *u_start, *u_row;
+    double *l_val, *u_val, *inv_diag;
 } lu_pattern;
 
+/* the factors' nonzeros column by column, values stored contiguously (compressed sparse
+ * columns) with the reciprocal diagonal, so that a solve touches only them */
 static void record_pattern(int n, const double *a, lu_pattern pat) {
     int nl = 0, nu = 0;
     for (int k = 0; k < n; k++) {
         pat.l_start[k] = nl;
         pat.u_start[k] = nu;
         for (int i = k + 1; i < n; i++)
-            if (a[i + k * n] != 0.0) pat.l_row[nl++] = i;
+            if (a[i + k * n] != 0.0) { pat.l_val[nl] = a[i + k * n]; pat.l_row[nl++] = i; }
         for (int i = 0; i < k; i++)
-            if (a[i + k * n] != 0.0) pat.u_row[nu++] = i;
+            if (a[i + k * n] != 0.0) { pat.u_val[nu] = a[i + k * n]; pat.u_row[nu++] = i; }
+        pat.inv_diag[k] = 1.0 / a[k + k * n];
     }
     pat.l_start[n] = nl;
     pat.u_start[n] = nu;
@@ -72,21 +76,21 @@ static int lu_factor(int n, double *a, int *piv, lu_pattern pat) {
     return HM_OK;
 }
 
-static void lu_solve(int n, const double *a, const int *piv, lu_pattern pat, double *b) {
+static void lu_solve(int n, const int *piv, lu_pattern pat, double *b) {
     for (int k = 0; k < n; k++)  /* rows were swapped whole: permute b first (LAPACK getrs) */
         if (piv[k] != k) { double tmp = b[k]; b[k] = b[piv[k]]; b[piv[k]] = tmp; }
     for (int k = 0; k < n; k++) {
         double bk = b[k];
         if (bk != 0.0)
             for (int q = pat.l_start[k]; q < pat.l_start[k + 1]; q++)
-                b[pat.l_row[q]] -= a[pat.l_row[q] + k * n] * bk;
+                b[pat.l_row[q]] -= pat.l_val[q] * bk;
     }
     for (int k = n - 1; k >= 0; k--) {
-        b[k] /= a[k + k * n];
+        b[k] *= pat.inv_diag[k];
         double bk = b[k];
         if (bk != 0.0)
             for (int q = pat.u_start[k]; q < pat.u_start[k + 1]; q++)
-                b[pat.u_row[q]] -= a[pat.u_row[q] + k * n] * bk;
+                b[pat.u_row[q]] -= pat.u_val[q] * bk;
     }
 }
 
@@ -121,13 +125,14 @@ int hm_solve_z(hm_instance *inst) {
     double r[HM_ARR(HM_NZ)], jac[HM_ARR(HM_NZ * HM_NZ)];
     int piv[HM_ARR(HM_NZ)], l_start[HM_NZ + 1], u_start[HM_NZ + 1];
     int l_row[HM_ARR(HM_NZ * HM_NZ)], u_row[HM_ARR(HM_NZ * HM_NZ)];
-    lu_pattern pat = {l_start, l_row, u_start, u_row};
+    double l_val[HM_ARR(HM_NZ * HM_NZ)], u_val[HM_ARR(HM_NZ * HM_NZ)], inv_diag[HM_ARR(HM_NZ)];
+    lu_pattern pat = {l_start, l_row, u_start, u_row, l_val, u_val, inv_diag};
     if (HM_NZ == 0) return HM_OK;
     for (int it = 0; it < 50; it++) {
         call_model(inst, hm_alg, d->t, d->x, d->z, r, jac);
         d->counters[HM_STAT_RESIDUAL_EVALUATIONS] += 1.0;
         if (lu_factor(HM_NZ, jac, piv, pat) != HM_OK) break;
-        lu_solve(HM_NZ, jac, piv, pat, r);
+        lu_solve(HM_NZ, piv, pat, r);
         for (int i = 0; i < HM_NZ; i++) d->z[i] -= r[i];
         if (scaled_norm(HM_NZ, r, d->z, 1e-3 * d->tolerance) < 1.0) return HM_OK;
     }
@@ -208,21 +213,50 @@ int hm_refresh(hm_instance *inst) {
 
 /* ---- one Radau IIA step of length h from d->(t, x, z); stages into inst->stage_w ---- */
 static lu_pattern stage_pattern(hm_data *d) {
-    lu_pattern pat = {d->l_start, d->l_row, d->u_start, d->u_row};
+    lu_pattern pat = {d->l_start, d->l_row, d->u_start, d->u_row, d->l_val, d->u_val,
+                      d->inv_diag};
     return pat;
+}
+
+/* Unknown i of stage k (entry k (nx + nz) + i of a stage vector) is row and column
+ * interleaved(k, i) = HM_NSTAGE i + k of the factorised matrix: the stages of one unknown side by side. The
+ * stage Jacobian is then made of HM_NSTAGE x HM_NSTAGE blocks on the pattern of the DAE's
+ * Jacobian and is eliminated with about the fill of that one; in the stage order it filled
+ * in 2.6x its nonzeros. A symmetric permutation: the solution is the same. */
+static int interleaved(int stage, int unknown) {
+    return HM_NSTAGE * unknown + stage;
 }
 
 static int factor_stage_jacobian(hm_instance *inst, double h) {
     hm_data *d = &inst->d;
+    double jac[HM_NW * HM_NW];
     inst->arg[0] = inst->stage_w; inst->arg[1] = &d->t; inst->arg[2] = &h; inst->arg[3] = d->x;
     inst->arg[4] = d->u; inst->arg[5] = d->p; inst->arg[6] = d->m;
-    inst->res[0] = d->lu;
+    inst->res[0] = jac;
     hm_stage_jac(inst->arg, inst->res, inst->iw, inst->w, 0);
+    const int n = HM_NX + HM_NZ;
+    for (int kj = 0; kj < HM_NSTAGE; kj++)
+        for (int j = 0; j < n; j++)
+            for (int ki = 0; ki < HM_NSTAGE; ki++)
+                for (int i = 0; i < n; i++)
+                    d->lu[interleaved(ki, i) + interleaved(kj, j) * HM_NW] =
+                        jac[ki * n + i + (kj * n + j) * HM_NW];
     d->counters[HM_STAT_FACTORIZATIONS] += 1.0;
     d->lu_valid = lu_factor(HM_NW, d->lu, d->piv, stage_pattern(d)) == HM_OK;
     d->lu_h = h;
     memcpy(d->lu_m, d->m, sizeof d->lu_m);
     return d->lu_valid ? HM_OK : HM_FAIL;
+}
+
+/* v := (stage Jacobian)^-1 v with the cached factorisation */
+static void stage_solve(hm_data *d, double *v) {
+    const int n = HM_NX + HM_NZ;
+    double b[HM_NW];
+    for (int k = 0; k < HM_NSTAGE; k++)
+        for (int i = 0; i < n; i++) b[interleaved(k, i)] = v[k * n + i];
+    lu_solve(HM_NW, d->piv, stage_pattern(d), b);
+    for (int k = 0; k < HM_NSTAGE; k++)
+        for (int i = 0; i < n; i++) v[k * n + i] = b[interleaved(k, i)];
 }
 
 /* simplified Newton keeps a factorisation made for a step within 20 % of this one (it then
@@ -250,7 +284,7 @@ static int newton_stages(hm_instance *inst, double h) {
         inst->res[0] = r;
         hm_stage(inst->arg, inst->res, inst->iw, inst->w, 0);
         d->counters[HM_STAT_RESIDUAL_EVALUATIONS] += 1.0;
-        lu_solve(HM_NW, d->lu, d->piv, stage_pattern(d), r);
+        stage_solve(d, r);
         for (int i = 0; i < HM_NW; i++) w[i] -= r[i];
         d->counters[HM_STAT_NEWTON_ITERATIONS] += 1.0;
         double err = scaled_norm(HM_NW, r, w, d->tolerance);
@@ -312,7 +346,7 @@ static double step_error(hm_instance *inst, double h) {
         e[i] = diff;
         e[n + i] = diff;
     }
-    lu_solve(HM_NW, d->lu, d->piv, stage_pattern(d), e);
+    stage_solve(d, e);
     for (int k = 0; k < HM_NSTAGE; k++)
         worst = fmax(worst, scaled_norm(HM_NX, e + k * n, w + n, d->error_tolerance));
     return worst;
@@ -334,53 +368,73 @@ static double end_guard(hm_instance *inst, double h) {
     return min_signed_guard(inst, inst->d.t + h, x, x + HM_NX, NULL);
 }
 
-/* theta in (0, 1] where the collocation polynomial's guard first goes negative */
-static double interpolated_root(hm_instance *inst, double h) {
-    const double *w = inst->stage_w;
-    double xi[HM_ARR(HM_NX + HM_NZ)], lo = 0.0, hi = 1.0, l[3];
-    for (int it = 0; it < 40; it++) {
+/* [x; z] at theta (in units of h) on the collocation polynomial of a step from the
+ * current point with stages w */
+static void polynomial_point(const hm_instance *inst, const double *w, double th, double *out) {
+    const int n = HM_NX + HM_NZ;
+    double l[3];
+    lagrange(th, l);
+    for (int i = 0; i < HM_NX; i++) out[i] = l[0] * inst->d.x[i] + l[1] * w[i] + l[2] * w[n + i];
+    for (int i = 0; i < HM_NZ; i++)
+        out[HM_NX + i] = l[0] * inst->d.z[i] + l[1] * w[HM_NX + i] + l[2] * w[n + HM_NX + i];
+}
+
+/* theta in (0, th_end] where the guard on the polynomial of stages w (step h) first goes
+ * negative, to a quarter of EVENT_TIME_TOL by bisection; th_end if it does not go negative
+ * there (th_end > 1 extrapolates a step that stopped short of the zero) */
+static double polynomial_root(hm_instance *inst, const double *w, double h, double th_end) {
+    double xi[HM_ARR(HM_NX + HM_NZ)], lo = 0.0, hi = th_end;
+    polynomial_point(inst, w, hi, xi);
+    if (min_signed_guard(inst, inst->d.t + hi * h, xi, xi + HM_NX, NULL) >= 0.0) return hi;
+    while ((hi - lo) * h > 0.25 * EVENT_TIME_TOL) {
         double th = 0.5 * (lo + hi);
-        lagrange(th, l);
-        for (int i = 0; i < HM_NX; i++)
-            xi[i] = l[0] * inst->d.x[i] + l[1] * w[i] + l[2] * w[HM_NX + HM_NZ + i];
-        for (int i = 0; i < HM_NZ; i++)
-            xi[HM_NX + i] = l[0] * inst->d.z[i] + l[1] * w[HM_NX + i] + l[2] * w[2 * HM_NX + HM_NZ + i];
+        polynomial_point(inst, w, th, xi);
         if (min_signed_guard(inst, inst->d.t + th * h, xi, xi + HM_NX, NULL) < 0.0) hi = th;
         else lo = th;
     }
     return hi;
 }
 
-/* locate the first guard zero in (0, h]; leaves the step to just past it in stage_w.
- * The root is found on the step's collocation polynomial (dense output, as Radau codes and
- * CVODE do) and confirmed by one re-solved step just past it; only if that step has not
- * crossed yet does Illinois regula falsi on full stage solves take over. */
+/* the stages of a step of length h from the current point, predicted on the polynomial of
+ * stages w of a step of length h_w from the same point */
+static void stages_on_polynomial(hm_instance *inst, const double *w, double h_w, double h) {
+    const int n = HM_NX + HM_NZ;
+    for (int k = 0; k < HM_NSTAGE; k++)
+        polynomial_point(inst, w, RADAU_C[k] * h / h_w, inst->stage_w + k * n);
+}
+
+/* Locate the first guard zero in (0, h] of the solved step in stage_w; leaves the step to
+ * just past it in stage_w. The zero is found on the step's collocation polynomial (dense
+ * output, as Radau codes and CVODE do); a step is then solved to it (Newton started on the
+ * same polynomial), and the zero found again on that step's own polynomial, extrapolated
+ * when the step stopped short, until a step has crossed and its own polynomial puts the
+ * zero within EVENT_TIME_TOL of its end. Trials stay inside the bracket (a, b] of steps
+ * that have not / have crossed (bisection when a predicted zero leaves it). */
 static int locate_event(hm_instance *inst, double h, double *h_event) {
-    double a = 0.0, fa = min_signed_guard(inst, inst->d.t, inst->d.x, inst->d.z, NULL);
-    double b = h, fb = end_guard(inst, h);
-    double trial = fmin(h, interpolated_root(inst, h) * h + EVENT_TIME_TOL), last = -1.0;
-    int side = 0;
-    for (int it = 0; it < 60; it++) {
-        double c = it == 0 ? trial : b - fb * (b - a) / (fb - fa);
-        if (it > 0 && !(c > a + 0.1 * EVENT_TIME_TOL && c < b - 0.1 * EVENT_TIME_TOL))
-            c = 0.5 * (a + b);
-        if (try_step(inst, c) != HM_OK) return HM_FAIL;
-        last = c;
-        double fc = end_guard(inst, c);
-        if (fc < 0.0) {
-            b = c; fb = fc;
-            if (it == 0 || b - a <= EVENT_TIME_TOL) break;  /* crossed: the root is known */
-            if (side == -1) fa *= 0.5;
-            side = -1;
+    double poly[HM_NW], crossed[HM_NW], poly_h = h, a = 0.0, b = h;
+    memcpy(poly, inst->stage_w, sizeof poly);
+    memcpy(crossed, inst->stage_w, sizeof crossed);
+    double c = polynomial_root(inst, poly, h, 1.0) * h + 0.5 * EVENT_TIME_TOL;
+    for (int it = 0; it < 60 && b - a > EVENT_TIME_TOL; it++) {
+        if (!(c > a && c < b)) c = 0.5 * (a + b);
+        stages_on_polynomial(inst, poly, poly_h, c);
+        if (newton_stages(inst, c) != HM_OK) return HM_FAIL;
+        memcpy(poly, inst->stage_w, sizeof poly);
+        poly_h = c;
+        if (end_guard(inst, c) < 0.0) {
+            b = c;
+            memcpy(crossed, inst->stage_w, sizeof crossed);
+            double zero = polynomial_root(inst, poly, c, 1.0) * c;
+            if (c - zero <= EVENT_TIME_TOL) break;
+            c = zero + 0.5 * EVENT_TIME_TOL;
         } else {
-            a = c; fa = fc;
-            if (side == 1) fb *= 0.5;
-            side = 1;
+            a = c;
+            c = polynomial_root(inst, poly, c, b / c) * c + 0.5 * EVENT_TIME_TOL;
         }
-        if (b - a <= EVENT_TIME_TOL) break;
     }
     *h_event = b;
-    return last == b ? HM_OK : try_step(inst, b);
+    memcpy(inst->stage_w, crossed, sizeof crossed);
+    return HM_OK;
 }
 
 static void accept(hm_instance *inst, double h) {
