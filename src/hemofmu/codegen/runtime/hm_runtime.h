@@ -16,6 +16,7 @@
 #define HM_NS_ROWS (HM_NY + HM_NX)
 #define HM_NS_COLS (HM_NX + HM_NU)
 #define HM_ARR(n) ((n) > 0 ? (n) : 1)
+#define HM_LU_OFF_DIAG HM_ARR(HM_NW * (HM_NW - 1) / 2)  /* at most below (above) the diagonal */
 #define HM_MSG 512
 
 typedef struct {
@@ -36,13 +37,12 @@ typedef struct {
     int lu_valid;         /* cached stage-Jacobian factorisation usable */
     double lu_h;
     double lu_m[HM_ARR(HM_NM)];
-    double lu[HM_NW * HM_NW];
     int piv[HM_NW];
     /* the factors' nonzeros, column by column (the stage Jacobian is sparse): rows and
      * values below the diagonal of L and above the diagonal of U, 1 / the diagonal of U */
-    int l_start[HM_NW + 1], l_row[HM_NW * HM_NW];
-    int u_start[HM_NW + 1], u_row[HM_NW * HM_NW];
-    double l_val[HM_NW * HM_NW], u_val[HM_NW * HM_NW], inv_diag[HM_NW];
+    int l_start[HM_NW + 1], l_row[HM_LU_OFF_DIAG];
+    int u_start[HM_NW + 1], u_row[HM_LU_OFF_DIAG];
+    double l_val[HM_LU_OFF_DIAG], u_val[HM_LU_OFF_DIAG], inv_diag[HM_NW];
     int prev_valid;       /* the last step's collocation polynomial can predict the next */
     double prev_h;
     double prev_start[HM_ARR(HM_NX + HM_NZ)];
@@ -65,6 +65,7 @@ typedef struct {
     long long int iw[HM_ARR(HM_SZ_IW)];
     double w[HM_ARR(HM_SZ_W)];
     double stage_w[HM_NW], stage_r[HM_NW];
+    double lu_work[HM_NW * HM_NW];  /* the stage matrix being factorised (dense) */
     double slope[HM_ARR(HM_NX)];  /* x'(t) at the start of the step being solved */
     double sens[HM_ARR(HM_NS_ROWS * HM_NS_COLS)];
     double y[HM_ARR(HM_NY)];

@@ -239,10 +239,10 @@ static int factor_stage_jacobian(hm_instance *inst, double h) {
         for (int j = 0; j < n; j++)
             for (int ki = 0; ki < HM_NSTAGE; ki++)
                 for (int i = 0; i < n; i++)
-                    d->lu[interleaved(ki, i) + interleaved(kj, j) * HM_NW] =
+                    inst->lu_work[interleaved(ki, i) + interleaved(kj, j) * HM_NW] =
                         jac[ki * n + i + (kj * n + j) * HM_NW];
     d->counters[HM_STAT_FACTORIZATIONS] += 1.0;
-    d->lu_valid = lu_factor(HM_NW, d->lu, d->piv, stage_pattern(d)) == HM_OK;
+    d->lu_valid = lu_factor(HM_NW, inst->lu_work, d->piv, stage_pattern(d)) == HM_OK;
     d->lu_h = h;
     memcpy(d->lu_m, d->m, sizeof d->lu_m);
     return d->lu_valid ? HM_OK : HM_FAIL;
@@ -267,7 +267,10 @@ static int lu_usable(const hm_data *d, double h) {
 }
 
 /* Simplified Newton with the cached factorisation; when it converges slowly it switches
- * to full Newton (a fresh factorisation at every iterate) for the rest of the solve.
+ * to full Newton (a fresh factorisation at every iterate) for the rest of the solve, and
+ * gives up when full Newton has diverged twice (the caller halves the step: the iterates
+ * of a step too long for a new mode oscillated for all 20 iterations, each refactorised;
+ * giving up at the first divergence halved steps that would have converged).
  * Converged when the last update is below the tolerance (scaled by 1 + |w|); a stopping
  * test on the estimated contraction rate saved 30 % of the iterations but left 100x
  * more Newton error in the result, so it is not used. */
@@ -275,7 +278,7 @@ static int newton_stages(hm_instance *inst, double h) {
     hm_data *d = &inst->d;
     double *w = inst->stage_w, *r = inst->stage_r;
     double previous = INFINITY;
-    int full = 0;
+    int full = 0, diverging = 0;
     for (int it = 0; it < 2 * MAX_NEWTON; it++) {
         if ((full || !lu_usable(d, h)) && factor_stage_jacobian(inst, h) != HM_OK)
             return HM_FAIL;
@@ -290,6 +293,7 @@ static int newton_stages(hm_instance *inst, double h) {
         double err = scaled_norm(HM_NW, r, w, d->tolerance);
         if (err < 1.0) return HM_OK;
         if (!isfinite(err)) return HM_FAIL;
+        if (full && err > previous && ++diverging == 2) return HM_FAIL;
         if (err > 0.25 * previous) full = 1;
         previous = err;
     }
