@@ -28,8 +28,8 @@ import numpy as np
 import svzerod
 from fmpy import simulate_fmu
 
-from hemofmu.codegen.build import build_fmu, scenario_spec
-from hemofmu.fmu.kernel import kernel_of
+from hemofmu.codegen.build import build_fmu
+from hemofmu.fmu.kernel import kernel_of, scenario_spec
 from hemofmu.fmu_simulate import FmuRunner, parameter_values
 from hemofmu.model import load_model
 from hemofmu.output.locked import NOT_LOCKED
