@@ -8,10 +8,10 @@ from pathlib import Path
 from hemofmu.components import REGISTRY
 from hemofmu.components.base import Component
 from hemofmu.errors import InputError
-from hemofmu.parameters import read_toml
+from hemofmu.parameters import read_toml, toml_number
 
 NETLIST_KEYS = {"description", "components", "blocks", "connections", "signals", "outputs",
-                "aliases", "inputs"}
+                "aliases", "inputs", "indices"}
 BLOCK_KEYS = {"description", "components", "connections", "ports", "signals"}
 
 
@@ -35,6 +35,7 @@ class Netlist:
     outputs: dict[str, str]
     aliases: dict[str, str]
     inputs: dict[str, tuple[str, float]]
+    indices: tuple[str, ...] = ()  # the summary's index groups (hemofmu.indices) it supports
 
 
 def _instance(source: str, path: str, raw: object) -> Instance:
@@ -51,9 +52,7 @@ def _instance(source: str, path: str, raw: object) -> Instance:
             continue
         if key not in cls.options:
             raise InputError(source, f"{path}.{key}", f"unknown option for {kind}")
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(source, f"{path}.{key}", f"option must be a number, got {value!r}")
-        options[key] = float(value)
+        options[key] = toml_number(source, f"{path}.{key}", value, "option")
     return Instance(path, cls, options)
 
 
@@ -90,11 +89,16 @@ def _inputs(source: str, raw: object) -> dict[str, tuple[str, float]]:
     for name, entry in raw.items():
         if not isinstance(entry, dict) or not isinstance(entry.get("signal"), str):
             raise InputError(source, f"inputs.{name}", "needs signal = \"component.input\"")
-        start = entry.get("start", 0.0)
-        if isinstance(start, bool) or not isinstance(start, int | float):
-            raise InputError(source, f"inputs.{name}.start", f"must be a number, got {start!r}")
-        inputs[name] = (entry["signal"], float(start))
+        start = toml_number(source, f"inputs.{name}.start", entry.get("start", 0.0), "start")
+        inputs[name] = (entry["signal"], start)
     return inputs
+
+
+def _index_groups(source: str, raw: object) -> tuple[str, ...]:
+    """`indices = ["heart", ...]`: the index groups, each once, in order of appearance."""
+    if not isinstance(raw, list) or not all(isinstance(g, str) for g in raw):
+        raise InputError(source, "indices", "expected a list of index group names")
+    return tuple(dict.fromkeys(raw))
 
 
 def _merge(base: dict, child: dict) -> dict:
@@ -172,4 +176,5 @@ def load_netlist(path: Path) -> Netlist:
         outputs=dict(data.get("outputs", {})),
         aliases=dict(data.get("aliases", {})),
         inputs=_inputs(source, data.get("inputs", {})),
+        indices=_index_groups(source, data.get("indices", [])),
     )

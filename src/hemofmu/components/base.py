@@ -16,6 +16,10 @@ from typing import ClassVar
 
 import casadi as ca
 
+HEART_RHYTHM = "heart_rhythm"  # role of the heart's phase (beats): beats are counted by it
+PUMP_RHYTHM = "pump_rhythm"  # role of an asynchronous pump's phase (beats)
+RHYTHMS = (HEART_RHYTHM, PUMP_RHYTHM)
+
 
 @dataclass(frozen=True)
 class ParameterSpec:
@@ -50,6 +54,7 @@ class Variable:
     start: ca.SX | float = 0.0
     is_port: bool = False
     periodic: bool = True  # False for states that only accumulate (phases, volume counters)
+    role: str = ""  # a state's job the generic code looks for: HEART_RHYTHM or PUMP_RHYTHM
 
 
 @dataclass
@@ -85,6 +90,7 @@ class Scope:
     signal_inputs: dict[str, Variable] = field(default_factory=dict)
     signal_outputs: dict[str, ca.SX] = field(default_factory=dict)
     outputs: list[tuple[str, ca.SX, str]] = field(default_factory=list)
+    output_descriptions: dict[str, str] = field(default_factory=dict)
     blood_volume: list[ca.SX] = field(default_factory=list)
     fill_weights: list[tuple[int, ca.SX]] = field(default_factory=list)
     constraints: list[tuple[ca.SX, str]] = field(default_factory=list)
@@ -113,15 +119,20 @@ class Scope:
         return port
 
     def state(self, name: str, unit: str, start: ca.SX | float, description: str = "",
-              periodic: bool = True) -> ca.SX:
+              periodic: bool = True, role: str = "") -> ca.SX:
         """Declare a differential state with a start value (expression of parameters).
 
         `periodic=False` marks a state that only accumulates (a counter such as the volume
-        ejected so far): it is left out when beat-start states are compared.
+        ejected so far): it is left out when beat-start states are compared. `role`
+        HEART_RHYTHM marks the heart's beat clock (a phase in beats, one per model),
+        PUMP_RHYTHM an asynchronous pump's; both are accumulating, never periodic.
         """
+        if role and periodic:
+            raise ValueError(f"{self._name(name)}: a rhythm ({role}) accumulates; "
+                             "declare it periodic=False")
         sym = ca.SX.sym(self._name(name))
         self.states.append(Variable(self._name(name), sym, unit, description, start,
-                                    periodic=periodic))
+                                    periodic=periodic, role=role))
         self.derivatives.append(ca.SX(0))
         return sym
 
@@ -178,9 +189,11 @@ class Scope:
         """Offer a signal output to other components."""
         self.signal_outputs[name] = expr
 
-    def output(self, name: str, expr: ca.SX, unit: str) -> None:
-        """Name a derived quantity so it can be recorded and plotted."""
+    def output(self, name: str, expr: ca.SX, unit: str, description: str) -> None:
+        """Name a derived quantity so it can be recorded and plotted; the description
+        reaches the FMU's modelDescription."""
         self.outputs.append((self._name(name), expr, unit))
+        self.output_descriptions[self._name(name)] = description
 
     def holds_blood(self, volume: ca.SX, fill_weight: ca.SX | None = None) -> None:
         """Count a volume state (ml) in the total blood volume.
@@ -194,18 +207,33 @@ class Scope:
             self.fill_weights.append((index, fill_weight))
 
 
+REGISTRY: dict[str, type[Component]] = {}  # netlist type name -> class, filled by subclassing
+
+
 class Component:
-    """Base class: subclasses list their parameters and write `equations`."""
+    """Base class: subclasses list their parameters and write `equations`.
+
+    Every subclass registers itself under its class name (the netlist's `type`), unless
+    declared `class Name(Component, abstract=True)` (a base for other components)."""
 
     parameters: ClassVar[tuple[ParameterSpec, ...]] = ()
     options: ClassVar[dict[str, float]] = {}
+
+    def __init_subclass__(cls, abstract: bool = False, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        if abstract:
+            return
+        if cls.__name__ in REGISTRY:
+            raise TypeError(f"two components are named {cls.__name__}: "
+                            f"{REGISTRY[cls.__name__].__module__} and {cls.__module__}")
+        REGISTRY[cls.__name__] = cls
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         """Declare ports, states, algebraics and residuals in scope `c`."""
         raise NotImplementedError
 
 
-class OnePort(Component):
+class OnePort(Component, abstract=True):
     """A two-terminal element: inlet and outlet ports, the through-flow q = inlet.q."""
 
     def two_ports(self, c: Scope) -> tuple[Port, Port]:

@@ -183,4 +183,4 @@ class FuzzyArxFlow(Component):
         for k in range(history.numel()):
             c.on(clock, history[k], history_next[k])
             c.on(1.0 - clock, history[k], history_next[k])
-        c.output("Q_out", y, "ml/s")
+        c.output("Q_out", y, "ml/s", "outlet flow predicted by the fuzzy ARX model at this sample")
