@@ -1,0 +1,42 @@
+"""Wall time of the POLVAD identification experiment (`hemofmu identify-vad` on the stored
+rig data: search, identification, methods 1 and 2, table and figures) against its 60 s
+target, and the verification fits it reaches (JSON)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from hemofmu.vad.experiment import mean_scores, run_experiment
+from hemofmu.vad.figures import write_figures
+
+TARGET_SECONDS = 60.0
+
+
+def main() -> None:
+    """Run the experiment once (kernels cached beforehand by a first run) and write
+    bench_identify_vad.json."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default="benchmarks/results")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="hemofmu-bench-") as scratch:
+        run_experiment(None, Path(scratch) / "warm")  # compiles the unit kernels once
+        started = time.perf_counter()
+        run = run_experiment(None, Path(scratch) / "timed")
+        write_figures(run, Path(scratch))
+        seconds = time.perf_counter() - started
+    report = {"seconds": seconds, "target_seconds": TARGET_SECONDS,
+              "within_target": seconds < TARGET_SECONDS,
+              "verification_fit_percent": {method: mean_scores(run, method, "verification")[
+                  "fit_percent"] for method in run["scores"]}}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_identify_vad.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()
