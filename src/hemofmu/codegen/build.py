@@ -70,7 +70,8 @@ def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
     guid = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"
     (folder / "hm_model.h").write_text(model_header(table, kernel_sizes(functions), guid,
                                                     spec.fmi_types, RADAU_C,
-                                                    spec.dae.constraint_messages))
+                                                    spec.dae.constraint_messages,
+                                                    spec.dae.z_names))
     for source in RUNTIME.iterdir():
         shutil.copy(source, folder / source.name)
     for header in FMI_HEADERS:

@@ -136,8 +136,8 @@ int hm_solve_z(hm_instance *inst) {
         for (int i = 0; i < HM_NZ; i++) d->z[i] -= r[i];
         if (scaled_norm(HM_NZ, r, d->z, 1e-3 * d->tolerance) < 1.0) return HM_OK;
     }
-    snprintf(inst->msg, HM_MSG, "algebraic equations (ventricle pressures) not solvable at "
-             "t = %.9g s", d->t);
+    snprintf(inst->msg, HM_MSG, "algebraic equations (for %s) not solvable at t = %.9g s",
+             HM_ALGEBRAICS, d->t);
     return HM_FAIL;
 }
 
