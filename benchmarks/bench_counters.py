@@ -25,7 +25,7 @@ from bench_speed import SVZEROD_CASES, kernel_job, reference_job, svzerod_job, t
 
 from hemofmu.codegen.variables import SOLVER_STATISTICS
 from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu_simulate import FmuRunner, parameter_values
+from hemofmu.fmu.simulate import FmuRunner, parameter_values
 from hemofmu.model import load_model
 
 SCENARIOS = ("normal", "lhf", "rhf", "cso", "lvad", "lvad_counter", "rvad", "bivad")

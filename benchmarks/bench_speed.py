@@ -30,11 +30,11 @@ from fmpy import simulate_fmu
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.kernel import kernel_of, scenario_spec
-from hemofmu.fmu_simulate import FmuRunner, parameter_values
+from hemofmu.fmu.scenario_run import run_scenario
+from hemofmu.fmu.simulate import FmuRunner, parameter_values
 from hemofmu.model import load_model
 from hemofmu.output.locked import NOT_LOCKED
-from hemofmu.runner import run_scenario
-from hemofmu.simulate import Experiment, simulate
+from hemofmu.solve.reference import Experiment, simulate
 
 SVZEROD_CASES = Path(__file__).resolve().parents[2] / "shared" / "data" / "svzerod"
 SIMULATED = 60.0  # s of the normal scenario per timing

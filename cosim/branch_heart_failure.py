@@ -26,7 +26,7 @@ from fmpy.fmi2 import FMU2Slave
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.model import load_model
-from hemofmu.plots import finish
+from hemofmu.output.plots import finish
 
 COMM_STEP = 0.01  # s
 SWITCH_TIME = 30.0  # s

@@ -13,8 +13,8 @@ import argparse
 import json
 from pathlib import Path
 
-from hemofmu.fig5 import fig5
-from hemofmu.runner import run_scenario
+from hemofmu.demo.fig5 import fig5
+from hemofmu.fmu.scenario_run import run_scenario
 
 
 def main() -> None:

@@ -14,11 +14,11 @@ import json
 from pathlib import Path
 
 from hemofmu.codegen.build import build_fmu
-from hemofmu.coupling import Fmus, compare
+from hemofmu.fmu.coupling import Fmus, compare
 from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.model import load_model
-from hemofmu.periodic import common_period_beats
-from hemofmu.scenarios import UNITS
+from hemofmu.model.scenarios import UNITS
+from hemofmu.solve.periodic import common_period_beats
 
 
 def main() -> None:

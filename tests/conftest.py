@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from hemofmu.runner import Run, run_scenario
-from hemofmu.scenarios import models_root
+from hemofmu.fmu.scenario_run import Run, run_scenario
+from hemofmu.model.scenarios import models_root
 
 
 def replace_once(path: Path, old: str, new: str) -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-import hemofmu.scenarios
+import hemofmu.model.scenarios
 from hemofmu.cli import main
 
 SUMMARY_KEYS = {
@@ -58,7 +58,7 @@ def test_scenarios_reads_the_models_root(models_copy: Path, monkeypatch: pytest.
                                          capsys: pytest.CaptureFixture[str]) -> None:
     (models_copy / "scenarios" / "extra.toml").write_text(
         'extends = "normal"\ndescription = "an extra one"\n')
-    monkeypatch.setattr(hemofmu.scenarios, "models_root", lambda: models_copy)
+    monkeypatch.setattr(hemofmu.model.scenarios, "models_root", lambda: models_copy)
     assert main(["scenarios"]) == 0
     assert "an extra one" in capsys.readouterr().out
 
@@ -135,7 +135,7 @@ def test_bad_parameter_file(tmp_path: Path, models_copy: Path, edit: Callable,
                             capsys: pytest.CaptureFixture[str]) -> None:
     path = models_copy / "parameters" / "Ursino1998.toml"
     edit(path, LA_C, LA_C.replace('"ml/mmHg"', '"l/mmHg"'))
-    monkeypatch.setattr(hemofmu.scenarios, "models_root", lambda: models_copy)
+    monkeypatch.setattr(hemofmu.model.scenarios, "models_root", lambda: models_copy)
     out = tmp_path / "runs" / "normal"
     assert main(["simulate", "normal", "--duration", "2", "--out", str(out)]) == 2
     line = error_line(capsys)
@@ -148,7 +148,7 @@ def test_bad_scenario_file(models_copy: Path, monkeypatch: pytest.MonkeyPatch,
                            capsys: pytest.CaptureFixture[str]) -> None:
     path = models_copy / "scenarios" / "lhf.toml"
     path.write_text(path.read_text().replace("duration = 150.0", "duration = -150.0"))
-    monkeypatch.setattr(hemofmu.scenarios, "models_root", lambda: models_copy)
+    monkeypatch.setattr(hemofmu.model.scenarios, "models_root", lambda: models_copy)
     out = models_copy.parent / "out"
     assert main(["simulate", "lhf", "--out", str(out)]) == 2
     line = error_line(capsys)

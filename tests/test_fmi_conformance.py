@@ -34,7 +34,7 @@ from fmpy.logging import addLoggerProxy
 
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.model import load_model
-from hemofmu.scenarios import UNITS
+from hemofmu.model.scenarios import UNITS
 
 MARKER = 77.123456789  # a heart rate whose 8 bytes are found in a serialized state
 UNSOLVABLE_KE = 0.5  # 1/ml: accepted (within its bounds), and the right ventricle fails

@@ -14,11 +14,11 @@ from fmpy.validation import validate_fmu
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu_simulate import HEART_PHASE, FmuRunner, result_from_fmpy
-from hemofmu.fmu_simulate import simulate_fmu as run_fmu
-from hemofmu.indices import summarize
+from hemofmu.fmu.simulate import HEART_PHASE, FmuRunner, result_from_fmpy
+from hemofmu.fmu.simulate import simulate_fmu as run_fmu
 from hemofmu.model import load_model
-from hemofmu.simulate import Experiment, simulate
+from hemofmu.solve.indices import summarize
+from hemofmu.solve.reference import Experiment, simulate
 
 SCENARIOS = ("normal", "lhf", "rhf")
 DURATION = 8.0

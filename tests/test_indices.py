@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from hemofmu.errors import InputError
-from hemofmu.indices import (
+from hemofmu.model import load_model
+from hemofmu.solve.indices import (
     BEAT_INDICES,
     beat_max,
     beat_mean,
@@ -17,8 +18,7 @@ from hemofmu.indices import (
     stroke_volume,
     summarize,
 )
-from hemofmu.model import load_model
-from hemofmu.result import Result
+from hemofmu.solve.result import Result
 
 PERIOD = 0.8
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hemofmu.runner import Run
-from hemofmu.simulate import ReferenceSolver
+from hemofmu.fmu.scenario_run import Run
+from hemofmu.solve.reference import ReferenceSolver
 from hemofmu.studies.jacobian import (
     consistent_points,
     linearise_last_beat,

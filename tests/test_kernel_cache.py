@@ -13,7 +13,7 @@ from hemofmu.codegen.cache import cache_folder, cached_kernels, clear_cache, mod
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.fmu.settings import parse_settings
 from hemofmu.model import load_model
-from hemofmu.scenarios import UNITS
+from hemofmu.model.scenarios import UNITS
 
 
 @pytest.fixture

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from hemofmu.fmu.scenario_run import Run, run_scenario
+from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.locked import (
     README_BEGIN,
     README_END,
@@ -16,8 +18,6 @@ from hemofmu.output.locked import (
     mismatches,
     readme_table,
 )
-from hemofmu.runner import Run, run_scenario
-from hemofmu.scenarios import scenario_names
 
 ROOT = Path(__file__).parents[1]
 LOCKED = load_locked(ROOT / "tests" / "reference")

@@ -11,12 +11,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hemofmu.dae import Dae
 from hemofmu.errors import InputError
 from hemofmu.model import Model, load_model
-from hemofmu.netlist import load_netlist
-from hemofmu.network import flatten
-from hemofmu.simulate import ReferenceSolver
+from hemofmu.model.dae import Dae
+from hemofmu.model.netlist import load_netlist
+from hemofmu.model.network import flatten
+from hemofmu.solve.reference import ReferenceSolver
 
 PAPER_SYMBOLS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_vs", "P_ap", "P_vp",
                  "Q_ao", "Q_mi", "Q_tr", "Q_pu", "V_total")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from hemofmu.outputs import json_writer, write_outputs
+from hemofmu.output.files import json_writer, write_outputs
 
 
 def test_all_files_written(tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ import pytest
 
 from hemofmu.errors import InputError
 from hemofmu.model import load_model
-from hemofmu.parameters import normalise_unit
+from hemofmu.model.parameters import normalise_unit
 
 LA_C = 'C = { value = 19.23, unit = "ml/mmHg", source = "Ursino 1998 (C_la)" }'
 LA_V0 = 'V0 = { value = 25.0, unit = "ml", source = "Ursino 1998 (V_u,la)" }'

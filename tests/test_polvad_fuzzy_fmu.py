@@ -11,7 +11,7 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu_simulate import parameter_values
+from hemofmu.fmu.simulate import parameter_values
 from hemofmu.vad.fuzzy_unit import fmu_free_run, stored_model
 from hemofmu.vad.identify import decimated, free_run
 from hemofmu.vad.measurements import Series, load_series

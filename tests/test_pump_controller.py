@@ -18,7 +18,7 @@ from hemofmu.fmu.pump_controller import (
     DriverSetting,
     PumpController,
 )
-from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
 
 AT_70 = DriverSetting(bpm=70.0, sys=0.45, p_min=-40.0)  # 0.857 s beat, 0.386 s systole

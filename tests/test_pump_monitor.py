@@ -15,13 +15,13 @@ from hemofmu.codegen.build import FmuSpec, build_fmu
 from hemofmu.components.base import Scope
 from hemofmu.components.pump_monitor import FULL_MARGIN, PumpBeatMonitor
 from hemofmu.errors import InputError
-from hemofmu.fmu_simulate import simulate_fmu
+from hemofmu.fmu.simulate import simulate_fmu
 from hemofmu.model import load_model
-from hemofmu.netlist import load_netlist
-from hemofmu.network import flatten
-from hemofmu.result import Result
-from hemofmu.scenarios import UNITS, models_root
-from hemofmu.simulate import Experiment, simulate
+from hemofmu.model.netlist import load_netlist
+from hemofmu.model.network import flatten
+from hemofmu.model.scenarios import UNITS, models_root
+from hemofmu.solve.reference import Experiment, simulate
+from hemofmu.solve.result import Result
 
 MONITOR = "VAD.monitor"
 RUN = Experiment(duration=6.3, until_periodic=False)  # not on an onset (every 6/7 s)

@@ -9,7 +9,7 @@ import pytest
 
 from hemofmu.errors import InputError
 from hemofmu.model import load_model
-from hemofmu.scenarios import load_scenario, scenario_names
+from hemofmu.model.scenarios import load_scenario, scenario_names
 
 EMAX_LV = 'Emax_lv = { value = 0.8, unit = "mmHg/ml", source = "PARAMETERS.md s.3 (L)" }'
 BASE_SETS = 'parameters = ["Ursino1998", "Coronary"]'

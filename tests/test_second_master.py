@@ -12,9 +12,9 @@ from libcosimpy.CosimObserver import CosimObserver
 from libcosimpy.CosimSlave import CosimLocalSlave
 
 from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
-from hemofmu.scenarios import UNITS, load_scenario, scenario_names
+from hemofmu.model.scenarios import UNITS, load_scenario, scenario_names
 
 STEP = 0.01  # s
 DURATION = 2.0  # s

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hemofmu.indices import summarize
+from hemofmu.fmu.scenario_run import Run
 from hemofmu.model import Model, load_model
-from hemofmu.parameters import Entry
-from hemofmu.runner import Run
-from hemofmu.scenarios import Event
-from hemofmu.simulate import Experiment, simulate
+from hemofmu.model.parameters import Entry
+from hemofmu.model.scenarios import Event
+from hemofmu.solve.indices import summarize
+from hemofmu.solve.reference import Experiment, simulate
 
 VALVE_MODES = ("LH.mitral_valve.open", "LH.aortic_valve.open", "RH.tricuspid_valve.open",
                "RH.pulmonary_valve.open")

@@ -22,14 +22,14 @@ from hemofmu.components.vad import (
     PneumaticChamber,
     PneumaticDriver,
 )
-from hemofmu.coupling import Fmus, compare
+from hemofmu.fmu.coupling import Fmus, compare
 from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.fmu.scenario_run import Run
+from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
-from hemofmu.periodic import common_period_beats
-from hemofmu.runner import Run
-from hemofmu.scenarios import UNITS
-from hemofmu.simulate import Experiment, simulate
+from hemofmu.model.scenarios import UNITS
+from hemofmu.solve.periodic import common_period_beats
+from hemofmu.solve.reference import Experiment, simulate
 
 
 class Evaluated:

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from hemofmu.model import load_model
-from hemofmu.parameters import check_entry, load_parameter_file
-from hemofmu.scenarios import UNITS
-from hemofmu.vad_fit import FITTED, fit_and_validate, parameter_file_text
+from hemofmu.model.parameters import check_entry, load_parameter_file
+from hemofmu.model.scenarios import UNITS
+from hemofmu.vad.elastance_fit import FITTED, fit_and_validate, parameter_file_text
 
 
 @pytest.fixture(scope="module")

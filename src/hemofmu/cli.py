@@ -11,8 +11,8 @@ from fmpy.fmi1 import FMICallException
 
 from hemofmu.codegen.build import BuildError
 from hemofmu.errors import InputError
-from hemofmu.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
-from hemofmu.simulate import SimulationError
+from hemofmu.model.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
+from hemofmu.solve.reference import SimulationError
 
 TABLE_KEYS = (
     ("cardiac_output_l_min", "cardiac output", "L/min"),
@@ -48,7 +48,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Simulate one scenario and write its outputs."""
-    from hemofmu.runner import run_scenario, write_run
+    from hemofmu.fmu.scenario_run import run_scenario, write_run
 
     run = run_scenario(args.scenario, args.duration, solver=args.solver,
                        settings=tuple(args.set), steady=args.steady)
@@ -76,9 +76,14 @@ def cmd_fit_vad(args: argparse.Namespace) -> int:
     """Fit method 1 to method 2 with IPOPT; write the report, optionally the parameter file."""
     import json
 
-    from hemofmu.outputs import json_writer, write_outputs
-    from hemofmu.scenarios import models_root
-    from hemofmu.vad_fit import ELASTANCE_FILE, fit_and_validate, parameter_file_text, plot_fit
+    from hemofmu.model.scenarios import models_root
+    from hemofmu.output.files import json_writer, write_outputs
+    from hemofmu.vad.elastance_fit import (
+        ELASTANCE_FILE,
+        fit_and_validate,
+        parameter_file_text,
+        plot_fit,
+    )
 
     report = fit_and_validate()
     out = Path(args.out)
@@ -92,8 +97,8 @@ def cmd_fit_vad(args: argparse.Namespace) -> int:
 
 def cmd_identify_vad(args: argparse.Namespace) -> int:
     """The POLVAD identification experiment: fuzzy ARX model, table, Figs. 8-10."""
-    from hemofmu.outputs import json_writer, write_outputs
-    from hemofmu.scenarios import models_root
+    from hemofmu.model.scenarios import models_root
+    from hemofmu.output.files import json_writer, write_outputs
     from hemofmu.vad.experiment import comparison_table, per_series_table, run_experiment
     from hemofmu.vad.figures import write_figures
 
@@ -123,7 +128,7 @@ def cmd_rig_data(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Simulate every scenario and write the report under the output folder."""
-    from hemofmu.report import build_report
+    from hemofmu.demo.report import build_report
 
     report = build_report(Path(args.out))
     print(f"wrote {report}")
@@ -132,8 +137,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_jacobian(args: argparse.Namespace) -> int:
     """Linearise a scenario over its last steady beat; write jacobian.json and the figure."""
-    from hemofmu.outputs import json_writer, write_outputs
-    from hemofmu.runner import run_scenario
+    from hemofmu.fmu.scenario_run import run_scenario
+    from hemofmu.output.files import json_writer, write_outputs
     from hemofmu.studies.jacobian import linearise_last_beat, plot_time_constants, summary
 
     linearisation = linearise_last_beat(run_scenario(args.scenario, solver=args.solver))
@@ -164,14 +169,14 @@ def cmd_cache(args: argparse.Namespace) -> int:
 
 def cmd_lock_references(args: argparse.Namespace) -> int:
     """Re-run scenarios with the reference solver; store their summaries and the README table."""
+    from hemofmu.fmu.scenario_run import run_scenario
+    from hemofmu.model.scenarios import models_root
     from hemofmu.output.locked import (
         load_locked,
         readme_table,
         replace_between_markers,
         write_locked,
     )
-    from hemofmu.runner import run_scenario
-    from hemofmu.scenarios import models_root
 
     names = args.scenarios or scenario_names()
     unknown = sorted(set(names) - set(scenario_names()))

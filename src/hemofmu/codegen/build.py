@@ -18,8 +18,8 @@ import numpy as np
 from hemofmu.codegen.kernel import RADAU_C, generate_kernel, kernel_functions
 from hemofmu.codegen.render import model_description, model_header
 from hemofmu.codegen.variables import variable_table
-from hemofmu.dae import Dae
 from hemofmu.errors import InputError
+from hemofmu.model.dae import Dae
 
 RUNTIME = Path(__file__).parent / "runtime"
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")

@@ -24,7 +24,7 @@ import fmpy
 
 from hemofmu import __version__
 from hemofmu.codegen.build import RUNTIME, FmuSpec, build_fmu
-from hemofmu.dae import Dae
+from hemofmu.model.dae import Dae
 
 CODEGEN = Path(__file__).parent
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from hemofmu.dae import Dae
+from hemofmu.model.dae import Dae
 
 # Radau IIA, 2 stages, order 3, stiffly accurate (the last stage is the step's end).
 RADAU_C = (1.0 / 3.0, 1.0)

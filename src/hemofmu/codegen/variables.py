@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hemofmu.dae import Dae
+from hemofmu.model.dae import Dae
 
 SOLVER_SETTINGS = (
     ("solver.step_min", "s", 2e-3, "smallest Radau IIA step the error control takes "

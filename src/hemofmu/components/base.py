@@ -1,7 +1,7 @@
 """The acausal component layer: ports, parameters, states, algebraics, modes, residuals.
 
 A component is a small class whose `equations(c)` method declares everything through a
-`Scope` `c`; it does no numerics and no I/O. The flattening step (`hemofmu.network`)
+`Scope` `c`; it does no numerics and no I/O. The flattening step (`hemofmu.model.network`)
 collects the scopes of all components into one flat DAE.
 
 Sign convention: a hydraulic port carries pressure p (mmHg) and flow q (ml/s), q positive

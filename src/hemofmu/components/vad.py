@@ -25,7 +25,7 @@ same housing (the membrane end stops of method 2):
     (a plain elastance cannot produce the chamber's near-constant ejection pressure nor its
     diastolic vacuum; the two pressure terms carry them; without the stops its ejection ends
     only when the flow reverses). Its parameters E_max, E_min, V0, P_act, P_pas are fitted
-    to method 2 (hemofmu.vad_fit).
+    to method 2 (hemofmu.vad.elastance_fit).
 Cannula + tilting-disc valve (inertia element instead of an ideal diode):
     open:   L dQ/dt = dP - R Q - B Q|Q|
     closed: dQ/dt = -Q / TAU_CLOSE (the residual flow of the closing disc dies out)

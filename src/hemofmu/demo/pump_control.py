@@ -24,9 +24,9 @@ from hemofmu.fmu.pump_control_loop import (
     run_pump_control,
 )
 from hemofmu.fmu.pump_controller import ControllerSettings, DriverSetting, PumpController
-from hemofmu.fmu_simulate import parameter_values
+from hemofmu.fmu.simulate import parameter_values
 from hemofmu.model import load_model
-from hemofmu.plots import finish
+from hemofmu.output.plots import finish
 
 SCENARIO = "lvad"
 FAILING = DriverSetting(bpm=95.0, sys=0.55, p_min=-40.0)

@@ -1,7 +1,7 @@
 """The pump controller in the loop of a running LVAD FMU, and the sweep of fixed settings
 it is judged against.
 
-The master steps the FMU (fmpy FMU2Slave through hemofmu.fmu_simulate.FmuRunner) to just
+The master steps the FMU (fmpy FMU2Slave through hemofmu.fmu.simulate.FmuRunner) to just
 past each pump systole onset, predicted from the pump phase, reads the latched per-beat
 outputs there, and sends the controller's next setting through fmi2SetReal; in between it
 records the waveforms on a 10 ms grid. Timed parameter steps (the exercise step) are
@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from hemofmu.fmu.pump_controller import BeatReading, DriverSetting, PumpController
-from hemofmu.fmu_simulate import FmuRunner
-from hemofmu.indices import ML_S_TO_L_MIN
+from hemofmu.fmu.simulate import FmuRunner
+from hemofmu.solve.indices import ML_S_TO_L_MIN
 
 RECORD_INTERVAL = 0.01  # s
 PAST_ONSET = 1e-3  # s: the step ends this far past the predicted onset, so the onset is in it

@@ -11,9 +11,9 @@ import math
 import re
 
 from hemofmu.codegen.variables import SOLVER_SETTINGS
-from hemofmu.dae import Dae
 from hemofmu.errors import InputError
-from hemofmu.parameters import normalise_unit
+from hemofmu.model.dae import Dae
+from hemofmu.model.parameters import normalise_unit
 
 ORIGIN = "--set"
 ASSIGNMENT = re.compile(r"^\s*([^=\s]+)\s*=\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"

@@ -21,12 +21,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from hemofmu.dae import Dae
 from hemofmu.model import Model
-from hemofmu.periodic import common_period_beats, moving_states, phase_rates
-from hemofmu.result import Result
-from hemofmu.runloop import next_beat_end, run_loop
-from hemofmu.simulate import (
+from hemofmu.model.dae import Dae
+from hemofmu.solve.master_loop import next_beat_end, run_loop
+from hemofmu.solve.periodic import common_period_beats, moving_states, phase_rates
+from hemofmu.solve.reference import (
     Experiment,
     ReferenceSolver,
     ReferenceStepper,
@@ -37,6 +36,7 @@ from hemofmu.simulate import (
     settled,
     to_result,
 )
+from hemofmu.solve.result import Result
 
 RESIDUAL_TOLERANCE = 1e-8  # max |Phi(x) - x| / max(|x|, 1) at convergence
 MAX_ITERATIONS = 8

@@ -17,9 +17,9 @@ import numpy as np
 from hemofmu.components.fuzzy_arx import INPUTS
 from hemofmu.errors import InputError
 from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu_simulate import parameter_values
+from hemofmu.fmu.simulate import parameter_values
 from hemofmu.model import load_model
-from hemofmu.scenarios import UNITS
+from hemofmu.model.scenarios import UNITS
 from hemofmu.vad.fuzzy_unit import write_unit
 from hemofmu.vad.identify import Setup, identify, search_structure, simulate
 from hemofmu.vad.measurements import Series, load_folder

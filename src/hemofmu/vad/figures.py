@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from hemofmu.components.fuzzy_arx import DP_SETS, FLOW_SETS, memberships
-from hemofmu.plots import finish
+from hemofmu.output.plots import finish
 from hemofmu.vad.measurements import Series
 
 WINDOW = 3.0  # s shown of a series

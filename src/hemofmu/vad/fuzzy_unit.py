@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 
 from hemofmu.components.fuzzy_arx import INPUTS, RULES, SET_PARAMETERS, ArxStructure
-from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import Model, load_model
-from hemofmu.netlist import load_netlist
-from hemofmu.parameters import read_toml
-from hemofmu.scenarios import UNITS, models_root
+from hemofmu.model.netlist import load_netlist
+from hemofmu.model.parameters import read_toml
+from hemofmu.model.scenarios import UNITS, models_root
 from hemofmu.vad.identify import ArxModel, parameter_values
 from hemofmu.vad.measurements import Series
 

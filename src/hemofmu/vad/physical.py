@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.vad.measurements import Series
 from hemofmu.vad.metrics import beat_period, rises
 

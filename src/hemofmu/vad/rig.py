@@ -18,7 +18,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu_simulate import FmuRunner, parameter_values
+from hemofmu.fmu.simulate import FmuRunner, parameter_values
 from hemofmu.model import load_model
 from hemofmu.vad.measurements import COLUMNS, Series, write_series
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from hemofmu.components import REGISTRY
 from hemofmu.components.base import Component
 from hemofmu.errors import InputError
-from hemofmu.parameters import read_toml, toml_number
+from hemofmu.model.parameters import read_toml, toml_number
 
 NETLIST_KEYS = {"description", "components", "blocks", "connections", "signals", "outputs",
                 "aliases", "inputs", "indices"}
@@ -35,7 +35,7 @@ class Netlist:
     outputs: dict[str, str]
     aliases: dict[str, str]
     inputs: dict[str, tuple[str, float]]
-    indices: tuple[str, ...] = ()  # the summary's index groups (hemofmu.indices) it supports
+    indices: tuple[str, ...] = ()  # the summary's index groups (hemofmu.solve.indices) it supports
 
 
 def _instance(source: str, path: str, raw: object) -> Instance:

@@ -18,11 +18,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from hemofmu.dae import Dae
 from hemofmu.model import Model
-from hemofmu.result import Result
-from hemofmu.runloop import LoopOutcome, run_loop
-from hemofmu.scenarios import Event
+from hemofmu.model.dae import Dae
+from hemofmu.model.scenarios import Event
+from hemofmu.solve.master_loop import LoopOutcome, run_loop
+from hemofmu.solve.result import Result
 
 
 @dataclass(frozen=True)

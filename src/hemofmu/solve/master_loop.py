@@ -1,8 +1,8 @@
 """The master loop both solvers share: stretches up to each beat end and scenario event,
 parameter events applied, beats counted, periodic steady state tested.
 
-A solver plugs in as a `Stepper` (the reference solver in hemofmu.simulate, the FMU in
-hemofmu.fmu_simulate); the loop itself knows only the Dae.
+A solver plugs in as a `Stepper` (the reference solver in hemofmu.solve.reference, the FMU in
+hemofmu.fmu.simulate); the loop itself knows only the Dae.
 """
 
 from __future__ import annotations
@@ -14,15 +14,15 @@ from typing import Protocol
 
 import numpy as np
 
-from hemofmu.dae import Dae
-from hemofmu.periodic import (
+from hemofmu.model.dae import Dae
+from hemofmu.model.scenarios import Event
+from hemofmu.solve.periodic import (
     MAX_COMMON_BEATS,
     PeriodicMonitor,
     common_period_beats,
     moving_states,
     phase_rates,
 )
-from hemofmu.scenarios import Event
 
 __all__ = ["LoopOutcome", "Stepper", "next_beat_end", "run_loop"]
 OPEN_LOOP_STRETCH = 1.0  # s: longest stretch between checks (the stretch of a unit without a heart)

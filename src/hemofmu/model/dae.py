@@ -60,7 +60,7 @@ class Dae:
     d_start: tuple[float, ...] = ()
     x_periodic: tuple[bool, ...] = ()
     x_roles: tuple[str, ...] = ()  # per state: "" or a role (components.base.RHYTHMS)
-    index_groups: tuple[str, ...] = ()  # the netlist's summary index groups (hemofmu.indices)
+    index_groups: tuple[str, ...] = ()  # the netlist's summary index groups (hemofmu.solve.indices)
     descriptions: dict[str, str] = field(default_factory=dict)  # variable name -> what it is
 
     @property

@@ -13,7 +13,7 @@ from math import gcd
 
 import numpy as np
 
-from hemofmu.dae import Dae
+from hemofmu.model.dae import Dae
 
 MAX_COMMON_BEATS = 40
 

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hemofmu.demo.fig5 import fig5
 from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
 from hemofmu.demo.vad_identification import identification_section
-from hemofmu.fig5 import fig5
-from hemofmu.outputs import write_outputs
-from hemofmu.plots import plot_atrial_kick, plot_fig2, plot_pump, plot_pv_loops
-from hemofmu.runner import Run, run_scenario, write_run
-from hemofmu.scenarios import scenario_names
-from hemofmu.vad_fit import fit_and_validate, plot_fit
+from hemofmu.fmu.scenario_run import Run, run_scenario, write_run
+from hemofmu.model.scenarios import scenario_names
+from hemofmu.output.files import write_outputs
+from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_pump, plot_pv_loops
+from hemofmu.vad.elastance_fit import fit_and_validate, plot_fit
 
 REPORT_KEYS = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic_mmhg",
                "aortic_mean_mmhg", "la_mean_mmhg", "ra_mean_mmhg", "pa_systolic_mmhg",

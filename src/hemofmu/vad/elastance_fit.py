@@ -29,12 +29,12 @@ import numpy as np
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.components.vad import ElastanceChamber
-from hemofmu.dae import Dae
 from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
-from hemofmu.periodic import whole_beat_starts
-from hemofmu.scenarios import UNITS
+from hemofmu.model.dae import Dae
+from hemofmu.model.scenarios import UNITS
+from hemofmu.solve.periodic import whole_beat_starts
 
 MOCK_LOOP = {"P_in": 15.0, "P_out": 80.0}  # mmHg: left atrium and aorta of the mock loop
 FITTED = ("VAD.chamber.E_max", "VAD.chamber.E_min", "VAD.chamber.V0", "VAD.chamber.P_act",
@@ -216,7 +216,7 @@ def plot_fit(report: dict, path: Path) -> None:
     """Method 1 (fitted) against method 2: pump output flow over one pump beat."""
     import matplotlib.pyplot as plt
 
-    from hemofmu.plots import finish
+    from hemofmu.output.plots import finish
 
     beat = report["beat"]
     fig, ax = plt.subplots(figsize=(8, 4))

@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from hemofmu.dae import Dae
 from hemofmu.errors import InputError
-from hemofmu.netlist import load_netlist
-from hemofmu.network import flatten
-from hemofmu.parameters import check_entry, check_value, load_parameter_files, resolve_values
-from hemofmu.scenarios import SCENARIOS, Event, Scenario, load_scenario
+from hemofmu.model.dae import Dae
+from hemofmu.model.netlist import load_netlist
+from hemofmu.model.network import flatten
+from hemofmu.model.parameters import check_entry, check_value, load_parameter_files, resolve_values
+from hemofmu.model.scenarios import SCENARIOS, Event, Scenario, load_scenario
 
 
 @lru_cache(maxsize=8)

@@ -1,9 +1,9 @@
 """Running a scenario through its FMU with fmpy's low-level API (FMU2Slave).
 
-The master loop is hemofmu.runloop's, shared with the reference solver: communication steps
-of the output interval, shortened to land exactly on each beat end and on each scenario
-event (where the parameter is set through fmi2SetReal), and the same periodic-steady-state
-test.
+The master loop is hemofmu.solve.master_loop's, shared with the reference solver:
+communication steps of the output interval, shortened to land exactly on each beat end and
+on each scenario event (where the parameter is set through fmi2SetReal), and the same
+periodic-steady-state test.
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from hemofmu.codegen.variables import fmi_name
-from hemofmu.dae import Dae
 from hemofmu.model import Model
-from hemofmu.periodic import whole_beat_starts
-from hemofmu.result import Result
-from hemofmu.runloop import run_loop
-from hemofmu.simulate import Experiment
+from hemofmu.model.dae import Dae
+from hemofmu.solve.master_loop import run_loop
+from hemofmu.solve.periodic import whole_beat_starts
+from hemofmu.solve.reference import Experiment
+from hemofmu.solve.result import Result
 
 HEART_PHASE = "phi_heart"  # the netlist symbol of the heart's beat clock (beats), an output
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hemofmu.errors import InputError
-from hemofmu.parameters import Entry, flatten_entries, parse_entry, read_toml, toml_number
+from hemofmu.model.parameters import Entry, flatten_entries, parse_entry, read_toml, toml_number
 
 SCENARIO_KEYS = {"description", "extends", "netlist", "parameters", "duration", "overrides",
                  "events"}
@@ -39,7 +39,7 @@ class Scenario:
 def models_root() -> Path:
     """The models folder: $HEMOFMU_MODELS if set, else `models/` of this checkout."""
     configured = os.environ.get("HEMOFMU_MODELS")
-    return Path(configured) if configured else Path(__file__).resolve().parents[2] / "models"
+    return Path(configured) if configured else Path(__file__).resolve().parents[3] / "models"
 
 
 SCENARIOS, UNITS = "scenarios", "units"

@@ -9,8 +9,8 @@ import numpy as np
 
 from hemofmu.errors import InputError
 from hemofmu.model import Model
-from hemofmu.periodic import whole_beat_starts
-from hemofmu.result import Result
+from hemofmu.solve.periodic import whole_beat_starts
+from hemofmu.solve.result import Result
 
 ML_S_TO_L_MIN = 60.0 / 1000.0
 BeatStat = Callable[..., float]

@@ -7,10 +7,10 @@ from collections.abc import Callable
 import casadi as ca
 
 from hemofmu.components.base import ParameterSpec, Scope, Variable
-from hemofmu.dae import Dae
 from hemofmu.errors import InputError
-from hemofmu.netlist import Netlist
-from hemofmu.tearing import tear
+from hemofmu.model.dae import Dae
+from hemofmu.model.netlist import Netlist
+from hemofmu.model.tearing import tear
 
 BLOOD_VOLUME = ParameterSpec("blood_volume", "ml", "total blood volume", tunable=False)
 

@@ -10,13 +10,13 @@ from tqdm import tqdm
 from hemofmu.errors import InputError
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.fmu.settings import parse_settings
-from hemofmu.fmu_simulate import simulate_fmu
-from hemofmu.indices import check_index_groups, summarize
+from hemofmu.fmu.simulate import simulate_fmu
 from hemofmu.model import Model, load_model
-from hemofmu.outputs import json_writer, timeseries_columns, write_outputs
-from hemofmu.plots import plot_pump, plot_pv_loops, plot_waveforms
-from hemofmu.result import Result
-from hemofmu.simulate import Experiment, simulate
+from hemofmu.output.files import json_writer, timeseries_columns, write_outputs
+from hemofmu.output.plots import plot_pump, plot_pv_loops, plot_waveforms
+from hemofmu.solve.indices import check_index_groups, summarize
+from hemofmu.solve.reference import Experiment, simulate
+from hemofmu.solve.result import Result
 from hemofmu.solve.shooting import shooting_run
 
 

@@ -20,10 +20,10 @@ import numpy as np
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu_simulate import FmuRunner
+from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
-from hemofmu.result import Result
-from hemofmu.scenarios import UNITS
+from hemofmu.model.scenarios import UNITS
+from hemofmu.solve.result import Result
 
 PERFUSION_LEVELS = (60.0, 80.0, 100.0, 120.0, 140.0)  # mmHg, mean aortic pressure
 SECONDS_PER_LEVEL = 8.0

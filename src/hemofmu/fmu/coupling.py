@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hemofmu.fmu_simulate import HEART_PHASE, FmuRunner, beats_from_phase
-from hemofmu.indices import summarize
-from hemofmu.result import Result
+from hemofmu.fmu.simulate import HEART_PHASE, FmuRunner, beats_from_phase
+from hemofmu.solve.indices import summarize
+from hemofmu.solve.result import Result
 
 PUMP_SIGNALS = ("Q_in", "Q_out", "V_vad", "phi_vad", "fill_vad", "full_fill_vad",
                 "full_empty_vad", "P_pn")

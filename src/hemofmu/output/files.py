@@ -8,7 +8,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from hemofmu.result import Result
+from hemofmu.solve.result import Result
 
 TIMESERIES_COLUMNS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_vs", "P_ap",
                       "P_vp", "Q_ao", "Q_mi", "Q_tr", "Q_pu", "V_total",

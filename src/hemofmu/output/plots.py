@@ -9,7 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from hemofmu.result import Result
+from hemofmu.solve.result import Result
 
 
 def finish(fig: plt.Figure, axes: list, path: Path, legend_loc: str = "upper right") -> None:
