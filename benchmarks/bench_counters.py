@@ -24,8 +24,9 @@ from pathlib import Path
 from bench_speed import SVZEROD_CASES, kernel_job, reference_job, svzerod_job, timed
 
 from hemofmu.codegen.variables import SOLVER_STATISTICS
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import FmuRunner, parameter_values
+from hemofmu.fmu.simulate import parameter_values
 from hemofmu.model import load_model
 
 SCENARIOS = ("normal", "lhf", "rhf", "cso", "lvad", "lvad_counter", "rvad", "bivad")
@@ -37,7 +38,7 @@ COUNTERS = tuple(name for name, _ in SOLVER_STATISTICS)
 def counters_per_second(name: str) -> dict[str, float]:
     """The kernel's solver statistics per simulated second over COUNTED s of a scenario."""
     model = load_model(name)
-    runner = FmuRunner(kernel_of(model), start_values=parameter_values(model))
+    runner = FmuInstance(kernel_of(model), start_values=parameter_values(model))
     try:
         runner.step_to(COUNTED)
         values = runner.get(list(COUNTERS))

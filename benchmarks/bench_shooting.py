@@ -13,9 +13,10 @@ import time
 from pathlib import Path
 
 from hemofmu.model import load_model
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.master_loop import next_beat_end
 from hemofmu.solve.periodic import moving_states
-from hemofmu.solve.reference import Experiment, ReferenceSolver, ReferenceStepper
+from hemofmu.solve.reference import ReferenceSolver, ReferenceStepper
 from hemofmu.solve.shooting import (
     RESIDUAL_TOLERANCE,
     final_parameters,

@@ -29,12 +29,14 @@ import svzerod
 from fmpy import simulate_fmu
 
 from hemofmu.codegen.build import build_fmu
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import kernel_of, scenario_spec
 from hemofmu.fmu.scenario_run import run_scenario
-from hemofmu.fmu.simulate import FmuRunner, parameter_values
+from hemofmu.fmu.simulate import parameter_values
 from hemofmu.model import load_model
 from hemofmu.output.locked import NOT_LOCKED
-from hemofmu.solve.reference import Experiment, simulate
+from hemofmu.solve.experiment import Experiment
+from hemofmu.solve.reference import simulate
 
 SVZEROD_CASES = Path(__file__).resolve().parents[2] / "shared" / "data" / "svzerod"
 SIMULATED = 60.0  # s of the normal scenario per timing
@@ -68,7 +70,7 @@ def timed(job: Job, repeats: int) -> dict[str, float]:
 def kernel_job(fmu: Path, start_values: dict[str, float] | None = None) -> Job:
     """One fmi2DoStep over SIMULATED seconds (the compiled kernel alone, after init)."""
     def job() -> tuple[float, float]:
-        runner = FmuRunner(fmu, start_values=start_values)
+        runner = FmuInstance(fmu, start_values=start_values)
         figures = stopwatch(lambda: runner.step_to(SIMULATED) or SIMULATED)
         runner.close()
         return figures
@@ -77,7 +79,7 @@ def kernel_job(fmu: Path, start_values: dict[str, float] | None = None) -> Job:
 
 def kernel_counters(fmu: Path, settings: dict[str, float] | None = None) -> dict[str, float]:
     """The solver statistics per simulated second of one SIMULATED-second fmi2DoStep."""
-    runner = FmuRunner(fmu, start_values=settings)
+    runner = FmuInstance(fmu, start_values=settings)
     runner.step_to(SIMULATED)
     values = runner.get(list(COUNTERS)) / SIMULATED
     runner.close()
@@ -146,7 +148,7 @@ def beat_start_error(name: str, settings: dict[str, float]) -> float:
     model = load_model(name)
     reference = simulate(model, Experiment(duration=ACCURACY_SECONDS, until_periodic=False))
     expected = np.array([reference.signals[x][-1] for x in model.dae.x_names])
-    runner = FmuRunner(kernel_of(model), start_values={**parameter_values(model), **settings})
+    runner = FmuInstance(kernel_of(model), start_values={**parameter_values(model), **settings})
     runner.step_to(ACCURACY_SECONDS)
     states = runner.get(model.dae.x_names)
     runner.close()
@@ -171,10 +173,10 @@ def rss_kib() -> int:
 
 def instance_memory(fmu: Path, count: int = 50) -> dict[str, float]:
     """Memory of one FMU instance: RSS growth per instance and the serialized state size."""
-    first = FmuRunner(fmu)
+    first = FmuInstance(fmu)
     state_bytes = len(first.slave.serializeFMUstate(first.slave.getFMUstate()))
     before = rss_kib()
-    runners = [FmuRunner(fmu, f"i{k}") for k in range(count)]
+    runners = [FmuInstance(fmu, f"i{k}") for k in range(count)]
     per_instance = (rss_kib() - before) / count
     for runner in [first, *runners]:
         runner.close()

@@ -14,9 +14,9 @@ from hemofmu.codegen.build import build_fmu
 from hemofmu.components.base import Scope
 from hemofmu.components.coronary import V_FLOOR, CoronaryCirculation
 from hemofmu.demo.fig5 import PERFUSION_LEVELS, fig5
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu.scenario_run import Run
-from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
 
@@ -154,7 +154,7 @@ def test_sinus_occlusion(normal_run: Run, cso: Run) -> None:
 def test_open_loop_unit_fmu(tmp_path: Path) -> None:
     fmu = build_fmu(scenario_spec(load_model("coronary", folder=UNITS)), tmp_path / "cc.fmu")
     assert validate_fmu(str(fmu)) == []
-    runner = FmuRunner(fmu)
+    runner = FmuInstance(fmu)
     assert {"P_il", "P_lv", "P_ra"} <= set(runner.vr)
     flows = []
     for level in (60.0, 120.0):

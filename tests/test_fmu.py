@@ -13,12 +13,14 @@ from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.validation import validate_fmu
 
 from hemofmu.codegen.build import build_fmu
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu.simulate import HEART_PHASE, FmuRunner, result_from_fmpy
+from hemofmu.fmu.simulate import HEART_PHASE, result_from_fmpy
 from hemofmu.fmu.simulate import simulate_fmu as run_fmu
 from hemofmu.model import load_model
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
-from hemofmu.solve.reference import Experiment, simulate
+from hemofmu.solve.reference import simulate
 
 SCENARIOS = ("normal", "lhf", "rhf")
 DURATION = 8.0
@@ -110,7 +112,7 @@ def test_fmpy_simulate_fmu_cosimulation_runs(fmus: dict[str, Path]) -> None:
     assert np.ptp(samples["V_total"]) < 1e-6 * 5100.0
 
 
-def run_states(runner: FmuRunner, times: list[float], names: list[str]) -> np.ndarray:
+def run_states(runner: FmuInstance, times: list[float], names: list[str]) -> np.ndarray:
     rows = []
     for t in times:
         runner.step_to(t)
@@ -121,8 +123,8 @@ def run_states(runner: FmuRunner, times: list[float], names: list[str]) -> np.nd
 def test_two_interleaved_instances_equal_each_alone(fmus: dict[str, Path]) -> None:
     names = ["P_as", "P_lv", "V_lv", "Q_ao"]
     times = list(np.arange(1, 301) * 0.01)
-    alone = run_states(FmuRunner(fmus["normal"], "alone"), times, names)
-    first, second = FmuRunner(fmus["normal"], "a"), FmuRunner(fmus["normal"], "b")
+    alone = run_states(FmuInstance(fmus["normal"], "alone"), times, names)
+    first, second = FmuInstance(fmus["normal"], "a"), FmuInstance(fmus["normal"], "b")
     second.set("HR", 90.0)
     rows_a, rows_b = [], []
     for t in times:
@@ -136,7 +138,7 @@ def test_two_interleaved_instances_equal_each_alone(fmus: dict[str, Path]) -> No
 
 def test_saved_and_serialized_state_reproduce_continuation_bit_for_bit(
         fmus: dict[str, Path]) -> None:
-    runner = FmuRunner(fmus["normal"])
+    runner = FmuInstance(fmus["normal"])
     names = ["P_as", "P_lv", "V_lv", "LH.ventricle.V", "solver.steps"]
     runner.step_to(1.234)
     state = runner.slave.getFMUstate()
@@ -158,7 +160,7 @@ def test_communication_step_does_not_change_the_result(fmus: dict[str, Path]) ->
     names = ["LH.ventricle.V", "SAC.arteries.V", "PVC.veins.V", "P_as"]
     finals = []
     for dt in (1e-3, 1e-2, 1e-1):
-        runner = FmuRunner(fmus["normal"])
+        runner = FmuInstance(fmus["normal"])
         count = round(3.0 / dt)
         finals.append(run_states(runner, [k * dt for k in range(1, count + 1)], names)[-1])
     finals = np.array(finals)
@@ -166,7 +168,7 @@ def test_communication_step_does_not_change_the_result(fmus: dict[str, Path]) ->
 
 
 def test_heart_failure_switched_on_mid_run_lowers_pressure(fmus: dict[str, Path]) -> None:
-    runner = FmuRunner(fmus["normal"])
+    runner = FmuInstance(fmus["normal"])
     before = run_states(runner, list(np.arange(1, 401) * 0.01), ["P_as"]).max()
     runner.set("Emax_lv", 0.8)
     after = run_states(runner, list(4.0 + np.arange(1, 1201) * 0.01), ["P_as"])[-200:].max()
@@ -180,7 +182,7 @@ def test_heart_failure_switched_on_mid_run_lowers_pressure(fmus: dict[str, Path]
 ])
 def test_bad_values_are_rejected_and_the_instance_keeps_working(
         fmus: dict[str, Path], name: str, value: float) -> None:
-    runner = FmuRunner(fmus["normal"])
+    runner = FmuInstance(fmus["normal"])
     runner.step_to(0.5)
     old = runner.get([name])[0]
     with pytest.raises(FMICallException):
@@ -216,7 +218,7 @@ def test_wrong_guid_and_call_order_are_errors(fmus: dict[str, Path], tmp_path: P
 
 
 def test_directional_derivative_is_exact(fmus: dict[str, Path]) -> None:
-    runner = FmuRunner(fmus["normal"])
+    runner = FmuInstance(fmus["normal"])
     runner.step_to(0.9)
     vr = runner.vr
     # P_as = (V_sa - V0) / C, so d P_as / d V_sa = 1 / C exactly
@@ -232,7 +234,7 @@ def test_directional_derivative_is_exact(fmus: dict[str, Path]) -> None:
 
 
 def test_reset_returns_to_the_start(fmus: dict[str, Path]) -> None:
-    runner = FmuRunner(fmus["normal"])
+    runner = FmuInstance(fmus["normal"])
     first = run_states(runner, [0.3], ["P_as"])
     runner.slave.reset()
     runner.slave.setupExperiment(startTime=0.0)
@@ -243,7 +245,7 @@ def test_reset_returns_to_the_start(fmus: dict[str, Path]) -> None:
 
 
 def test_step_min_above_step_max_is_refused(fmus: dict[str, Path]) -> None:
-    runner = FmuRunner(fmus["normal"])
+    runner = FmuInstance(fmus["normal"])
     runner.slave.reset()
     vr = runner.vr
     bounds = [vr["solver.step_min"], vr["solver.step_max"]]
@@ -261,7 +263,7 @@ def test_step_min_above_step_max_is_refused(fmus: dict[str, Path]) -> None:
 def test_equal_step_bounds_give_fixed_steps(fmus: dict[str, Path]) -> None:
     """step_min = step_max: 500 steps/s of 2 ms, plus one per located event (the cut step)
     and the odd Newton-failure halving."""
-    runner = FmuRunner(fmus["normal"], start_values={"solver.step_min": 2e-3,
+    runner = FmuInstance(fmus["normal"], start_values={"solver.step_min": 2e-3,
                                                      "solver.step_max": 2e-3})
     runner.step_to(2.0)
     steps, events, rejected = runner.get(["solver.steps", "solver.events",
@@ -276,7 +278,7 @@ def test_error_controlled_steps_match_the_reference_at_a_beat_start(
     states within 1e-5 of IDAS."""
     model = load_model("normal")
     reference = simulate(model, Experiment(duration=4.0, until_periodic=False))
-    runner = FmuRunner(fmus["normal"], start_values={"solver.step_min": 1e-5,
+    runner = FmuInstance(fmus["normal"], start_values={"solver.step_min": 1e-5,
                                                      "solver.step_max": 1e-2})
     runner.step_to(4.0)
     states = runner.get(model.dae.x_names)

@@ -10,6 +10,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from hemofmu.codegen.build import build_fmu
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu.pump_control_loop import driver_ranges, run_pump_control
 from hemofmu.fmu.pump_controller import (
@@ -18,7 +19,6 @@ from hemofmu.fmu.pump_controller import (
     DriverSetting,
     PumpController,
 )
-from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
 
 AT_70 = DriverSetting(bpm=70.0, sys=0.45, p_min=-40.0)  # 0.857 s beat, 0.386 s systole
@@ -75,7 +75,7 @@ def lvad_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_the_driver_declares_its_ranges_and_the_fmu_refuses_values_outside(
         lvad_fmu: Path) -> None:
-    runner = FmuRunner(lvad_fmu)
+    runner = FmuInstance(lvad_fmu)
     try:
         ranges = driver_ranges(runner)
         assert ranges["SYS"] == (0.2, 0.8) and ranges["BPM"] == (30.0, 150.0)

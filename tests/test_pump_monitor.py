@@ -20,7 +20,8 @@ from hemofmu.model import load_model
 from hemofmu.model.netlist import load_netlist
 from hemofmu.model.network import flatten
 from hemofmu.model.scenarios import UNITS, models_root
-from hemofmu.solve.reference import Experiment, simulate
+from hemofmu.solve.experiment import Experiment
+from hemofmu.solve.reference import simulate
 from hemofmu.solve.result import Result
 
 MONITOR = "VAD.monitor"

@@ -11,8 +11,8 @@ from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 from libcosimpy.CosimObserver import CosimObserver
 from libcosimpy.CosimSlave import CosimLocalSlave
 
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS, load_scenario, scenario_names
 
@@ -48,7 +48,7 @@ def libcosim_outputs(fmu: str, references: list[int]) -> np.ndarray:
 def test_libcosim_and_fmpy_agree(netlist: str) -> None:
     name, folder = shipped()[netlist]
     fmu = kernel_of(load_model(name, folder=folder))
-    runner = FmuRunner(fmu)
+    runner = FmuInstance(fmu)
     try:
         outputs = [v for v in runner.description.modelVariables if v.causality == "output"]
         for k in range(1, round(DURATION / STEP) + 1):

@@ -9,8 +9,9 @@ from hemofmu.cli import main
 from hemofmu.fmu.scenario_run import Run, run_scenario
 from hemofmu.model import load_model
 from hemofmu.solve import shooting
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.periodic import moving_states
-from hemofmu.solve.reference import Experiment, ReferenceSolver, ReferenceStepper, SimulationError
+from hemofmu.solve.reference import ReferenceSolver, ReferenceStepper, SimulationError
 from hemofmu.solve.shooting import Sensitivities, beat_map, shoot, simulate_beats
 
 MAIN_INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg",

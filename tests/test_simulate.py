@@ -9,8 +9,9 @@ from hemofmu.fmu.scenario_run import Run
 from hemofmu.model import Model, load_model
 from hemofmu.model.parameters import Entry
 from hemofmu.model.scenarios import Event
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
-from hemofmu.solve.reference import Experiment, simulate
+from hemofmu.solve.reference import simulate
 
 VALVE_MODES = ("LH.mitral_valve.open", "LH.aortic_valve.open", "RH.tricuspid_valve.open",
                "RH.pulmonary_valve.open")

@@ -23,13 +23,14 @@ from hemofmu.components.vad import (
     PneumaticDriver,
 )
 from hemofmu.fmu.coupling import Fmus, compare
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu.scenario_run import Run
-from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.periodic import common_period_beats
-from hemofmu.solve.reference import Experiment, simulate
+from hemofmu.solve.reference import simulate
 
 
 class Evaluated:
@@ -156,7 +157,7 @@ def test_pump_unit_fmu_matches_the_reference(tmp_path: Path) -> None:
     model = load_model("polvad", folder=UNITS)
     reference = simulate(model, Experiment(duration=12.0, until_periodic=False,
                                            output_interval=1e-3))
-    runner = FmuRunner(build_fmu(scenario_spec(model), tmp_path / "pump.fmu"))
+    runner = FmuInstance(build_fmu(scenario_spec(model), tmp_path / "pump.fmu"))
     rows = []
     for k in range(1, 12001):
         runner.step_to(k * 1e-3)
@@ -172,7 +173,7 @@ def test_pump_unit_fmu_matches_the_reference(tmp_path: Path) -> None:
 
 def test_no_pressure_spike_at_the_end_stops(tmp_path: Path) -> None:
     fmu = build_fmu(scenario_spec(load_model("lvad")), tmp_path / "lvad.fmu")
-    runner = FmuRunner(fmu, start_values={"BPM": 50.0, "P_min": -75.0})
+    runner = FmuInstance(fmu, start_values={"BPM": 50.0, "P_min": -75.0})
     rows = []
     for k in range(1, 12001):
         runner.step_to(k * 1e-3)

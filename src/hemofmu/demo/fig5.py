@@ -19,8 +19,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from hemofmu.codegen.build import build_fmu
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
 from hemofmu.solve.result import Result
@@ -63,7 +63,7 @@ def steady_beat(result: Result) -> DrivingBeat:
 
 def drive(fmu: Path, beat: DrivingBeat, r_ven: float) -> dict[str, np.ndarray]:
     """Run the unit FMU through the perfusion levels; the recorded signals per 1 ms."""
-    runner = FmuRunner(fmu, start_values={"R_ven": r_ven})
+    runner = FmuInstance(fmu, start_values={"R_ven": r_ven})
     names = ["Q_cv", "Q_art", "P_ven"]
     rows = []
     total = SECONDS_PER_LEVEL * len(PERFUSION_LEVELS)

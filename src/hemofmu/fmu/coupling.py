@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hemofmu.fmu.simulate import HEART_PHASE, FmuRunner, beats_from_phase
+from hemofmu.fmu.instance import FmuInstance
+from hemofmu.fmu.simulate import HEART_PHASE, beats_from_phase
 from hemofmu.solve.indices import summarize
 from hemofmu.solve.result import Result
 
@@ -45,7 +46,7 @@ def to_result(times: list[float], rows: list[np.ndarray], names: tuple[str, ...]
 
 def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) -> Result:
     """The two FMUs coupled every `step` seconds for `duration` seconds."""
-    circulation, pump = FmuRunner(fmus.circulation, "circulation"), FmuRunner(fmus.pump, "pump")
+    circulation, pump = FmuInstance(fmus.circulation, "circulation"), FmuInstance(fmus.pump, "pump")
     names = (*CIRCULATION_SIGNALS, *PUMP_SIGNALS)
     times, rows = [], []
     for k in range(round(duration / step) + 1):
@@ -70,7 +71,7 @@ def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) ->
 
 def run_monolithic(fmus: Fmus, duration: float, step: float, common_period: int) -> Result:
     """The closed-loop LVAD FMU stepped on the same grid."""
-    runner = FmuRunner(fmus.monolithic, "monolithic")
+    runner = FmuInstance(fmus.monolithic, "monolithic")
     names = (*CIRCULATION_SIGNALS, *PUMP_SIGNALS)
     times, rows = [0.0], [runner.get(list(names))]
     for k in range(1, round(duration / step) + 1):

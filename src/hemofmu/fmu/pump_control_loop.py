@@ -1,7 +1,7 @@
 """The pump controller in the loop of a running LVAD FMU, and the sweep of fixed settings
 it is judged against.
 
-The master steps the FMU (fmpy FMU2Slave through hemofmu.fmu.simulate.FmuRunner) to just
+The master steps the FMU (fmpy FMU2Slave through hemofmu.fmu.simulate.FmuInstance) to just
 past each pump systole onset, predicted from the pump phase, reads the latched per-beat
 outputs there, and sends the controller's next setting through fmi2SetReal; in between it
 records the waveforms on a 10 ms grid. Timed parameter steps (the exercise step) are
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.pump_controller import BeatReading, DriverSetting, PumpController
-from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.solve.indices import ML_S_TO_L_MIN
 
 RECORD_INTERVAL = 0.01  # s
@@ -66,7 +66,7 @@ class ControlRun:
     log: list[str]
 
 
-def driver_ranges(runner: FmuRunner) -> dict[str, tuple[float, float]]:
+def driver_ranges(runner: FmuInstance) -> dict[str, tuple[float, float]]:
     """The declared (min, max) of the driver settings, from the FMU's modelDescription."""
     declared = {v.name: v for v in runner.description.modelVariables}
     return {name: (float(declared[name].min if declared[name].min is not None else -math.inf),
@@ -74,19 +74,19 @@ def driver_ranges(runner: FmuRunner) -> dict[str, tuple[float, float]]:
             for name in SETTING_NAMES}
 
 
-def current_setting(runner: FmuRunner) -> DriverSetting:
+def current_setting(runner: FmuInstance) -> DriverSetting:
     """The driver setting now in the FMU."""
     return DriverSetting(*runner.get(list(SETTING_NAMES)))
 
 
-def send(runner: FmuRunner, setting: DriverSetting) -> None:
+def send(runner: FmuInstance, setting: DriverSetting) -> None:
     """fmi2SetReal of the three settings."""
     for name, value in zip(SETTING_NAMES, (setting.bpm, setting.sys, setting.p_min),
                            strict=True):
         runner.set(name, value)
 
 
-def reading(runner: FmuRunner) -> BeatReading:
+def reading(runner: FmuInstance) -> BeatReading:
     """The latched outputs of the last completed pump beat."""
     fill, empty, eject_time, fill_time, stroke = runner.get(list(BEAT_OUTPUTS))
     return BeatReading(fill > 0.5, empty > 0.5, eject_time, fill_time, stroke)
@@ -95,7 +95,7 @@ def reading(runner: FmuRunner) -> BeatReading:
 class Recorder:
     """Steps an FMU on the record grid and keeps the RECORDED signals."""
 
-    def __init__(self, runner: FmuRunner) -> None:
+    def __init__(self, runner: FmuInstance) -> None:
         self.runner = runner
         self.times: list[float] = [runner.time]
         self.rows: list[np.ndarray] = [runner.get(list(RECORDED))]
@@ -113,13 +113,13 @@ class Recorder:
         return {name: data[:, k] for k, name in enumerate(RECORDED)}
 
 
-def next_onset(runner: FmuRunner) -> float:
+def next_onset(runner: FmuInstance) -> float:
     """Predicted time (s) of the next pump systole onset, from the pump phase and rate."""
     phase, bpm = runner.get(["phi_vad", "BPM"])
     return runner.time + (math.floor(phase + 1e-9) + 1.0 - phase) * 60.0 / bpm
 
 
-def apply_step(runner: FmuRunner, step: ParameterStep) -> None:
+def apply_step(runner: FmuInstance, step: ParameterStep) -> None:
     """Apply a timed parameter step."""
     for name, factor in step.factors.items():
         runner.set(name, float(runner.get([name])[0]) * factor)
@@ -134,7 +134,7 @@ def run_pump_control(fmu: Path, start: DriverSetting, controller: PumpController
     """Run the LVAD FMU (parameters `start_values` set first) from `start` for `duration` s,
     controlled from `control_from` s on (never with controller None), with the timed
     parameter steps."""
-    runner = FmuRunner(fmu, start_values=start_values)
+    runner = FmuInstance(fmu, start_values=start_values)
     try:
         send(runner, start)
         if controller is not None:
@@ -170,7 +170,7 @@ class SweepPoint:
     full_every_beat: bool
 
 
-def beats_until(runner: FmuRunner, t_end: float) -> list[BeatRecord]:
+def beats_until(runner: FmuInstance, t_end: float) -> list[BeatRecord]:
     """Step to just past every pump onset up to t_end (s); the beats completed."""
     beats = []
     while True:
@@ -191,7 +191,7 @@ class FixedSettingTrials:
     def __init__(self, fmu: Path, warmup: DriverSetting, steps: tuple[ParameterStep, ...] = (),
                  start_values: dict[str, float] | None = None, warm_time: float = 40.0,
                  settle: float = 25.0, judged: int = 10) -> None:
-        self.runner = FmuRunner(fmu, start_values=start_values)
+        self.runner = FmuInstance(fmu, start_values=start_values)
         for step in steps:
             apply_step(self.runner, step)
         send(self.runner, warmup)

@@ -14,8 +14,9 @@ from hemofmu.fmu.simulate import simulate_fmu
 from hemofmu.model import Model, load_model
 from hemofmu.output.files import json_writer, timeseries_columns, write_outputs
 from hemofmu.output.plots import plot_pump, plot_pv_loops, plot_waveforms
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import check_index_groups, summarize
-from hemofmu.solve.reference import Experiment, simulate
+from hemofmu.solve.reference import simulate
 from hemofmu.solve.result import Result
 from hemofmu.solve.shooting import shooting_run
 

@@ -8,71 +8,27 @@ periodic-steady-state test.
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 
 from hemofmu.codegen.variables import fmi_name
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.master_loop import run_loop
 from hemofmu.solve.periodic import whole_beat_starts
-from hemofmu.solve.reference import Experiment
 from hemofmu.solve.result import Result
 
 HEART_PHASE = "phi_heart"  # the netlist symbol of the heart's beat clock (beats), an output
 
 
-class FmuRunner:
-    """One co-simulation instance of an FMU, with variables addressed by name."""
-
-    def __init__(self, fmu: Path, instance: str = "hemofmu",
-                 start_values: dict[str, float] | None = None) -> None:
-        self.description = read_model_description(str(fmu))
-        self.folder = extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix="hemofmu-run-"))
-        self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
-        self.units = {v.name: v.unit or "" for v in self.description.modelVariables}
-        self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.folder,
-                               modelIdentifier=self.description.coSimulation.modelIdentifier,
-                               instanceName=instance)
-        self.slave.instantiate()
-        self.slave.setupExperiment(startTime=0.0)
-        for name, value in (start_values or {}).items():
-            self.set(name, value)
-        self.slave.enterInitializationMode()
-        self.slave.exitInitializationMode()
-        self.time = 0.0
-
-    def get(self, names: list[str]) -> np.ndarray:
-        """Current values of the named variables."""
-        return np.array(self.slave.getReal([self.vr[n] for n in names]))
-
-    def set(self, name: str, value: float) -> None:
-        """Set one variable (tunable parameter or input)."""
-        self.slave.setReal([self.vr[name]], [value])
-
-    def step_to(self, t_next: float) -> None:
-        """One fmi2DoStep from the current time to t_next (s)."""
-        self.slave.doStep(currentCommunicationPoint=self.time,
-                          communicationStepSize=t_next - self.time)
-        self.time = t_next
-
-    def close(self) -> None:
-        """Terminate, free the instance and remove the extracted files."""
-        self.slave.terminate()
-        self.slave.freeInstance()
-        shutil.rmtree(self.folder, ignore_errors=True)
-
-
 class FmuStepper:
     """An FMU as a runloop Stepper: communication steps of the output interval, recorded."""
 
-    def __init__(self, runner: FmuRunner, dae: Dae, output_interval: float) -> None:
+    def __init__(self, runner: FmuInstance, dae: Dae, output_interval: float) -> None:
         self.runner, self.dae, self.output_interval = runner, dae, output_interval
         self.recorded = [*dae.y_names, *dae.x_names]
         self.times, self.rows = [runner.time], [runner.get(self.recorded)]
@@ -114,7 +70,7 @@ def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
     Every parameter is set from `model` before initialization (then `start_values`), so one
     FMU serves every scenario of its netlist."""
     dae = model.dae
-    runner = FmuRunner(fmu, start_values={**parameter_values(model), **(start_values or {})})
+    runner = FmuInstance(fmu, start_values={**parameter_values(model), **(start_values or {})})
     try:
         stepper = FmuStepper(runner, dae, experiment.output_interval)
         outcome = run_loop(dae, model.parameters, stepper, experiment.duration,

@@ -20,24 +20,9 @@ import numpy as np
 
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
-from hemofmu.model.scenarios import Event
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.master_loop import LoopOutcome, run_loop
 from hemofmu.solve.result import Result
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """How to run: maximum duration (s), stop at periodic steady state, grid and tolerances."""
-
-    duration: float
-    until_periodic: bool = True
-    periodic_tolerance: float = 1e-3
-    min_beats: int = 3
-    output_interval: float = 2e-3
-    rtol: float = 1e-9
-    atol: float = 1e-9
-    event_time_tolerance: float = 1e-10
-    events: tuple[Event, ...] = field(default_factory=tuple)
 
 
 @contextmanager

@@ -23,10 +23,10 @@ import numpy as np
 
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.master_loop import next_beat_end, run_loop
 from hemofmu.solve.periodic import common_period_beats, moving_states, phase_rates
 from hemofmu.solve.reference import (
-    Experiment,
     ReferenceSolver,
     ReferenceStepper,
     SimulationError,

@@ -29,8 +29,8 @@ import numpy as np
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.components.vad import ElastanceChamber
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu.simulate import FmuRunner
 from hemofmu.model import load_model
 from hemofmu.model.dae import Dae
 from hemofmu.model.scenarios import UNITS
@@ -76,7 +76,7 @@ def last_beat(fmu: Path, values: dict[str, float], seconds: float) -> Beat:
     """A pump unit's FMU on the mock loop with `values` set (SAMPLE steps for `seconds`):
     its last complete pump beat and the beat's mode schedule."""
     names = ["Q_in", "Q_out", "phi_vad", "fill_vad", "SYS", "V_vad", "P_pn"]
-    runner = FmuRunner(fmu, start_values={**MOCK_LOOP, **values})
+    runner = FmuInstance(fmu, start_values={**MOCK_LOOP, **values})
     rows = [[0.0, *runner.get(names)]]
     for k in range(1, round(seconds / SAMPLE) + 1):
         runner.step_to(k * SAMPLE)

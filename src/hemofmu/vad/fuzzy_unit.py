@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from hemofmu.components.fuzzy_arx import INPUTS, RULES, SET_PARAMETERS, ArxStructure
-from hemofmu.fmu.simulate import FmuRunner
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.model import Model, load_model
 from hemofmu.model.netlist import load_netlist
 from hemofmu.model.parameters import read_toml
@@ -115,7 +115,7 @@ def stored_identification(root: Path | None = None) -> dict:
 def fmu_free_run(fmu: Path, series: Series, start_values: dict[str, float]) -> np.ndarray:
     """Q_out (ml/s) of the unit's FMU in co-simulation over a series: at each sample the
     inputs are set, Q_out read, and one step of the sampling step Δ taken."""
-    runner = FmuRunner(fmu, start_values=start_values)
+    runner = FmuInstance(fmu, start_values=start_values)
     names = [*INPUTS, "dP"]
     out = np.empty(len(series.t))
     try:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hemofmu.fmu.simulate import FmuRunner
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.vad.measurements import Series
 from hemofmu.vad.metrics import beat_period, rises
 
@@ -65,7 +65,7 @@ def run_on_series(fmu: Path, series: Series, setting: DriverSetting,
     step, period = series.step, 60.0 / setting.rate
     middle = 0.5 * (setting.p_max + setting.p_min)
     means = {"P_in": float(series["P_in"].mean()), "P_out": float(series["P_out"].mean())}
-    runner = FmuRunner(fmu, start_values={**parameters, **setting.values(), **means})
+    runner = FmuInstance(fmu, start_values={**parameters, **setting.values(), **means})
     try:
         t_last = (SETTLE_BEATS - 1) * period
         runner.step_to(t_last)

@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import lfilter
 
+from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import FmuRunner, parameter_values
+from hemofmu.fmu.simulate import parameter_values
 from hemofmu.model import load_model
 from hemofmu.vad.measurements import COLUMNS, Series, write_series
 
@@ -49,7 +50,7 @@ def simulate_rig(p_max: float) -> dict[str, np.ndarray]:
     model = load_model(RIG[0], folder=RIG[1]).with_values(
         {"P_max": p_max, "P_min": P_MIN, "SYS": SYSTOLE, "BPM": RATE})
     names = ["P_pn", "P_in", "Q_in", "P_out", "Q_out"]
-    runner = FmuRunner(kernel_of(model), start_values=parameter_values(model))
+    runner = FmuInstance(kernel_of(model), start_values=parameter_values(model))
     try:
         runner.step_to(SETTLE)
         rows = [runner.get(names)]
