@@ -12,7 +12,8 @@ from hemofmu.errors import InputError
 from hemofmu.netlist import Netlist
 from hemofmu.tearing import tear
 
-BLOOD_VOLUME = ParameterSpec("blood_volume", "ml", "total blood volume", tunable=False)
+BLOOD_VOLUME = ParameterSpec("blood_volume", "ml", "total blood volume", tunable=False,
+                             minimum=500.0, maximum=12000.0)
 
 
 def _build_scopes(netlist: Netlist, time: ca.SX) -> list[Scope]:

@@ -56,6 +56,8 @@ import casadi as ca
 from hemofmu.components.base import Component, ParameterSpec, Scope
 
 V_FLOOR = 1e-3  # ml: floor of V in beta V^-2
+RESISTANCE = {"minimum": 1e-3, "maximum": 1e4}  # mmHg*s/ml: declared range of the resistances
+COMPLIANCE = {"minimum": 1e-4, "maximum": 10.0}  # ml/mmHg: of the capillary compliances
 
 
 def switched_flow(c: Scope, name: str, upstream: ca.SX, downstream: ca.SX,
@@ -76,22 +78,28 @@ class CoronaryCirculation(Component):
     """The CC block, paper Eqs. 2-19 (sketch, readings and parameters: module docstring)."""
 
     parameters = (
-        ParameterSpec("R_lca", "mmHg*s/ml", "coronary arterial resistance"),
-        ParameterSpec("R_lcx1", "mmHg*s/ml", "lcx inflow resistance"),
-        ParameterSpec("R_lad1", "mmHg*s/ml", "lad inflow resistance"),
-        ParameterSpec("R_lcx2", "mmHg*s/ml", "lcx outflow resistance"),
-        ParameterSpec("R_lad2", "mmHg*s/ml", "lad outflow resistance"),
-        ParameterSpec("C_lcx", "ml/mmHg", "lcx capillary compliance"),
-        ParameterSpec("C_lad", "ml/mmHg", "lad capillary compliance"),
-        ParameterSpec("k_sqz", "1", "squeeze fraction of LV pressure", positive=False),
+        ParameterSpec("R_lca", "mmHg*s/ml", "coronary arterial resistance", **RESISTANCE),
+        ParameterSpec("R_lcx1", "mmHg*s/ml", "lcx inflow resistance", **RESISTANCE),
+        ParameterSpec("R_lad1", "mmHg*s/ml", "lad inflow resistance", **RESISTANCE),
+        ParameterSpec("R_lcx2", "mmHg*s/ml", "lcx outflow resistance", **RESISTANCE),
+        ParameterSpec("R_lad2", "mmHg*s/ml", "lad outflow resistance", **RESISTANCE),
+        ParameterSpec("C_lcx", "ml/mmHg", "lcx capillary compliance", **COMPLIANCE),
+        ParameterSpec("C_lad", "ml/mmHg", "lad capillary compliance", **COMPLIANCE),
+        ParameterSpec("k_sqz", "1", "squeeze fraction of LV pressure", positive=False,
+                      minimum=0.0, maximum=1.0),
         ParameterSpec("beta", "mmHg*s*ml", "volume-dependent outflow resistance",
-                      positive=False),
-        ParameterSpec("chi_ven", "ml/mmHg", "venous compliance scale"),
-        ParameterSpec("sigma", "1/ml", "venous exponent", positive=False),
-        ParameterSpec("V_ven0", "ml", "venous reference volume", positive=False),
-        ParameterSpec("R_ven", "mmHg*s/ml", "coronary sinus resistance"),
-        ParameterSpec("R_ex", "mmHg*s/ml", "extraordinary venous resistance"),
-        ParameterSpec("P_venoff", "mmHg", "extraordinary path offset", positive=False),
+                      positive=False, minimum=0.0, maximum=1e3),
+        ParameterSpec("chi_ven", "ml/mmHg", "venous compliance scale", minimum=1e-3,
+                      maximum=100.0),
+        ParameterSpec("sigma", "1/ml", "venous exponent", positive=False, minimum=0.0,
+                      maximum=10.0),
+        ParameterSpec("V_ven0", "ml", "venous reference volume", positive=False,
+                      minimum=0.0, maximum=200.0),
+        ParameterSpec("R_ven", "mmHg*s/ml", "coronary sinus resistance (1e9: occluded)",
+                      minimum=1e-3, maximum=1e10),
+        ParameterSpec("R_ex", "mmHg*s/ml", "extraordinary venous resistance", **RESISTANCE),
+        ParameterSpec("P_venoff", "mmHg", "extraordinary path offset", positive=False,
+                      minimum=-50.0, maximum=50.0),
     )
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:

@@ -28,9 +28,11 @@ class Pacemaker(Component):
     """
 
     parameters = (
-        ParameterSpec("HR", "1/min", "heart rate", maximum=300.0),
-        ParameterSpec("Tsys0", "s", "systole duration at zero rate"),
-        ParameterSpec("ksys", "s^2", "systole shortening with rate", positive=False),
+        ParameterSpec("HR", "1/min", "heart rate", minimum=20.0, maximum=300.0),
+        ParameterSpec("Tsys0", "s", "systole duration at zero rate", minimum=0.05,
+                      maximum=2.0),
+        ParameterSpec("ksys", "s^2", "systole shortening with rate", positive=False,
+                      minimum=0.0, maximum=1.0),
     )
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
@@ -81,12 +83,14 @@ class Ventricle(Component):
     """
 
     parameters = (
-        ParameterSpec("Emax", "mmHg/ml", "end-systolic elastance"),
-        ParameterSpec("V0", "ml", "rest volume", positive=False),
-        ParameterSpec("P0", "mmHg", "passive curve scale"),
-        ParameterSpec("kE", "1/ml", "passive curve exponent"),
-        ParameterSpec("kR", "s/ml", "ejection-rate correction", positive=False),
-        ParameterSpec("C", "mmHg", "external pressure offset", positive=False),
+        ParameterSpec("Emax", "mmHg/ml", "end-systolic elastance", minimum=0.01, maximum=20.0),
+        ParameterSpec("V0", "ml", "rest volume", positive=False, minimum=0.0, maximum=300.0),
+        ParameterSpec("P0", "mmHg", "passive curve scale", minimum=0.01, maximum=50.0),
+        ParameterSpec("kE", "1/ml", "passive curve exponent", minimum=1e-4, maximum=0.2),
+        ParameterSpec("kR", "s/ml", "ejection-rate correction", positive=False,
+                      minimum=0.0, maximum=0.05),
+        ParameterSpec("C", "mmHg", "external pressure offset", positive=False,
+                      minimum=-30.0, maximum=30.0),
     )
     options: ClassVar[dict[str, float]] = {"start_volume": 120.0}
 

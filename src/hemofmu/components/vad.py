@@ -57,7 +57,7 @@ DRIVER_PARAMETERS = (
                   maximum=0.0),
     ParameterSpec("SYS", "1", "pump systole fraction of the pump beat", minimum=0.2,
                   maximum=0.8),
-    ParameterSpec("tau", "s", "driver pressure time constant"),
+    ParameterSpec("tau", "s", "driver pressure time constant", minimum=1e-4, maximum=1.0),
 )
 
 
@@ -103,7 +103,8 @@ class SynchronizedDriver(Component):
     """
 
     parameters = (*DRIVER_PARAMETERS,
-                  ParameterSpec("delay", "1", "pump delay in heart beats", positive=False))
+                  ParameterSpec("delay", "1", "pump delay in heart beats", positive=False,
+                                minimum=-1.0, maximum=1.0))
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         phase = c.signal_in("heart_phase", "1") - p["delay"]
@@ -121,10 +122,11 @@ def blood_chamber(c: Scope, start: float) -> tuple[ca.SX, ca.SX]:
 
 
 MEMBRANE_PARAMETERS = (
-    ParameterSpec("V_max", "ml", "full-fill blood volume"),
-    ParameterSpec("V_min", "ml", "full-empty blood volume", positive=False),
-    ParameterSpec("k_m", "mmHg", "membrane stop stiffness"),
-    ParameterSpec("dV", "ml", "membrane stop width"),
+    ParameterSpec("V_max", "ml", "full-fill blood volume", minimum=10.0, maximum=500.0),
+    ParameterSpec("V_min", "ml", "full-empty blood volume", positive=False, minimum=0.0,
+                  maximum=100.0),
+    ParameterSpec("k_m", "mmHg", "membrane stop stiffness", minimum=1e-3, maximum=1e3),
+    ParameterSpec("dV", "ml", "membrane stop width", minimum=1e-3, maximum=50.0),
 )
 
 
@@ -155,8 +157,8 @@ class PneumaticChamber(Component):
     """
 
     parameters = (
-        ParameterSpec("R_dl", "mmHg*s/ml", "driveline resistance"),
-        ParameterSpec("V_dead", "ml", "air dead volume"),
+        ParameterSpec("R_dl", "mmHg*s/ml", "driveline resistance", minimum=1e-5, maximum=10.0),
+        ParameterSpec("V_dead", "ml", "air dead volume", minimum=1.0, maximum=2000.0),
         *MEMBRANE_PARAMETERS,
     )
     options: ClassVar[dict[str, float]] = {"start_volume": 40.0}
@@ -190,11 +192,16 @@ class ElastanceChamber(Component):
     """
 
     parameters = (
-        ParameterSpec("E_max", "mmHg/ml", "systolic chamber elastance", positive=False),
-        ParameterSpec("E_min", "mmHg/ml", "diastolic chamber elastance", positive=False),
-        ParameterSpec("V0", "ml", "unstressed chamber volume", positive=False),
-        ParameterSpec("P_act", "mmHg", "active drive pressure", positive=False),
-        ParameterSpec("P_pas", "mmHg", "passive drive pressure", positive=False),
+        ParameterSpec("E_max", "mmHg/ml", "systolic chamber elastance", positive=False,
+                      minimum=0.0, maximum=10.0),
+        ParameterSpec("E_min", "mmHg/ml", "diastolic chamber elastance", positive=False,
+                      minimum=0.0, maximum=10.0),
+        ParameterSpec("V0", "ml", "unstressed chamber volume", positive=False,
+                      minimum=0.0, maximum=200.0),
+        ParameterSpec("P_act", "mmHg", "active drive pressure", positive=False,
+                      minimum=-100.0, maximum=400.0),
+        ParameterSpec("P_pas", "mmHg", "passive drive pressure", positive=False,
+                      minimum=-200.0, maximum=100.0),
         *MEMBRANE_PARAMETERS,
     )
     options: ClassVar[dict[str, float]] = {"start_volume": 40.0}
@@ -221,9 +228,11 @@ class CannulaValve(OnePort):
     """
 
     parameters = (
-        ParameterSpec("R", "mmHg*s/ml", "cannula and valve resistance"),
-        ParameterSpec("L", "mmHg*s^2/ml", "cannula inertance"),
-        ParameterSpec("B", "mmHg*s^2/ml^2", "quadratic (Bernoulli) loss", positive=False),
+        ParameterSpec("R", "mmHg*s/ml", "cannula and valve resistance", minimum=1e-4,
+                      maximum=10.0),
+        ParameterSpec("L", "mmHg*s^2/ml", "cannula inertance", minimum=1e-5, maximum=1.0),
+        ParameterSpec("B", "mmHg*s^2/ml^2", "quadratic (Bernoulli) loss", positive=False,
+                      minimum=0.0, maximum=0.1),
     )
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:

@@ -25,8 +25,9 @@ class Valve(OnePort):
     """
 
     parameters = (
-        ParameterSpec("R_open", "mmHg*s/ml", "forward resistance"),
-        ParameterSpec("R_closed", "mmHg*s/ml", "closed (leak) resistance"),
+        ParameterSpec("R_open", "mmHg*s/ml", "forward resistance", minimum=1e-5, maximum=1.0),
+        ParameterSpec("R_closed", "mmHg*s/ml", "closed (leak) resistance",
+                      minimum=1.0, maximum=1e9),
     )
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:

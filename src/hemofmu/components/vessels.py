@@ -28,8 +28,9 @@ class Compliance(Component):
     """
 
     parameters = (
-        ParameterSpec("C", "ml/mmHg", "compliance"),
-        ParameterSpec("V0", "ml", "unstressed volume", positive=False),
+        ParameterSpec("C", "ml/mmHg", "compliance", minimum=1e-4, maximum=1e3),
+        ParameterSpec("V0", "ml", "unstressed volume", positive=False, minimum=0.0,
+                      maximum=5000.0),
     )
     options: ClassVar[dict[str, float]] = {"start_pressure": 10.0}
 
@@ -94,7 +95,7 @@ class Resistor(OnePort):
     | R         | mmHg*s/ml | resistance |
     """
 
-    parameters = (ParameterSpec("R", "mmHg*s/ml", "resistance"),)
+    parameters = (ParameterSpec("R", "mmHg*s/ml", "resistance", minimum=1e-5, maximum=1e4),)
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
         inlet, outlet = self.two_ports(c)
@@ -118,8 +119,8 @@ class Inertance(OnePort):
     """
 
     parameters = (
-        ParameterSpec("R", "mmHg*s/ml", "resistance"),
-        ParameterSpec("L", "mmHg*s^2/ml", "inertance"),
+        ParameterSpec("R", "mmHg*s/ml", "resistance", minimum=1e-5, maximum=1e4),
+        ParameterSpec("L", "mmHg*s^2/ml", "inertance", minimum=1e-6, maximum=1.0),
     )
     options: ClassVar[dict[str, float]] = {"start_flow": 80.0}
 
