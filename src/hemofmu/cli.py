@@ -13,6 +13,7 @@ from hemofmu.codegen.build import BuildError
 from hemofmu.errors import InputError
 from hemofmu.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
 from hemofmu.simulate import SimulationError
+from hemofmu.studies.commands import add_study_commands
 
 TABLE_KEYS = (
     ("cardiac_output_l_min", "cardiac output", "L/min"),
@@ -204,6 +205,7 @@ def parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="simulate every scenario and write a report")
     demo.add_argument("--out", default="out")
     demo.set_defaults(func=cmd_demo)
+    add_study_commands(sub)
     return top
 
 

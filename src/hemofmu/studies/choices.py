@@ -1,0 +1,18 @@
+"""What a study can be asked for: methods and summary indices (light: no SALib, no Dask)."""
+
+from __future__ import annotations
+
+from hemofmu.errors import InputError
+from hemofmu.indices import BEAT_INDICES, WINDOW_INDICES
+
+METHODS = ("sobol", "morris")
+DEFAULT_INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg")
+KNOWN_INDICES = ("heart_rate_bpm", *BEAT_INDICES, *WINDOW_INDICES)
+
+
+def checked_indices(indices: tuple[str, ...]) -> tuple[str, ...]:
+    """The requested summary indices, each one hemofmu.indices computes."""
+    for name in indices:
+        if name not in KNOWN_INDICES:
+            raise InputError("--indices", name, f"unknown index; known: {', '.join(KNOWN_INDICES)}")
+    return indices or DEFAULT_INDICES

@@ -1,0 +1,99 @@
+"""One study sample: a parameter set run through the compiled kernel to periodic steady state.
+
+A sample ends in one of four states, all of them data:
+- `ok`: periodic steady state reached; the summary indices of its last beats are kept;
+- `refused`: a value is outside its declared bounds or breaks a parameter constraint
+  (pacemaker systole longer than the beat ...): refused before any step, with the reason;
+- `failed`: the FMU stopped the run (fmi2Discard / fmi2Error), with the FMU's own message;
+- `no_cycle`: the run went on for the scenario's whole duration without settling.
+
+The heart is run beat by beat with one fmi2DoStep per beat (the kernel's own fixed steps
+and event location inside it), then the last beats are recorded on the output grid for the
+indices (hemofmu.indices.summarize).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from fmpy.fmi1 import FMICallException
+
+from hemofmu.errors import InputError
+from hemofmu.fmu_simulate import FmuRunner, FmuStepper, parameter_values
+from hemofmu.indices import summarize
+from hemofmu.model import Model
+from hemofmu.periodic import phase_rates
+from hemofmu.result import Result
+from hemofmu.runloop import PHASE_STATE, LoopOutcome, run_loop
+from hemofmu.simulate import Experiment
+
+STATUSES = ("ok", "refused", "failed", "no_cycle")
+RECORDED_BEATS = 5  # beats on the output grid after the steady state, for the indices
+WHOLE_BEAT = 1e9  # s: an output interval longer than any beat: one fmi2DoStep per beat
+
+
+@dataclass
+class Outcome:
+    """What one sample gave: status, reason (empty when ok) and the indices (NaN unless ok)."""
+
+    status: str
+    message: str = ""
+    indices: dict[str, float] = field(default_factory=dict)
+
+
+def first_message(messages: list[str], fallback: str) -> str:
+    """The FMU's first error message of a call (or `fallback`), on one line."""
+    text = messages[0] if messages else fallback
+    return " ".join(text.split())
+
+
+def applied(model: Model) -> np.ndarray:
+    """The parameter vector after the scenario's timed events (what the last beats run with)."""
+    values = model.parameters.copy()
+    for event in model.events:
+        values[model.dae.index("p", model.dae.aliases.get(event.name, event.name))] = \
+            event.entry.value
+    return values
+
+
+def last_beats(runner: FmuRunner, model: Model, settled: LoopOutcome) -> Result:
+    """Record RECORDED_BEATS (common periods of heart and pump) beats from the settled state."""
+    dae, p = model.dae, applied(model)
+    period = 1.0 / phase_rates(dae, p)[PHASE_STATE]  # s
+    beats = RECORDED_BEATS * settled.common_period
+    stepper = FmuStepper(runner, dae, Experiment(1.0).output_interval)
+    end = runner.time + beats * period + 1e-6
+    outcome = run_loop(dae, p, stepper, end, False, (math.inf, 0), (), None)
+    data = np.array(stepper.rows)
+    signals = {name: data[:, k] for k, name in enumerate(stepper.recorded)}
+    return Result(np.array(stepper.times), signals, {}, outcome.beats, True, settled.change,
+                  common_period_beats=settled.common_period)
+
+
+def run_sample(runner: FmuRunner, messages: list[str], base: Model, changes: dict[str, float],
+               indices: tuple[str, ...]) -> Outcome:
+    """Run one parameter set (full names -> values in the parameters' units) on `runner`."""
+    try:
+        model = base.with_values(changes)
+    except InputError as exc:
+        return Outcome("refused", exc.message if exc.key == "-" else f"{exc.key}: {exc.message}")
+    messages.clear()
+    try:
+        runner.restart(parameter_values(model))
+    except FMICallException as exc:
+        return Outcome("refused", first_message(messages, str(exc)))
+    experiment = Experiment(model.scenario.duration)
+    try:
+        stepper = FmuStepper(runner, model.dae, WHOLE_BEAT)
+        settled = run_loop(model.dae, model.parameters, stepper, experiment.duration, True,
+                           (experiment.periodic_tolerance, experiment.min_beats), model.events,
+                           None)
+        if not settled.periodic:
+            return Outcome("no_cycle", f"no periodic steady state in {experiment.duration:g} s "
+                                       f"(beat-to-beat change {settled.change:.3g})")
+        summary = summarize(last_beats(runner, model, settled))
+    except FMICallException as exc:
+        return Outcome("failed", first_message(messages, str(exc)))
+    return Outcome("ok", "", {name: float(summary.get(name, math.nan)) for name in indices})
