@@ -34,6 +34,7 @@ from hemofmu.studies.evaluate import run_sample
 
 CHUNKS = "chunks"
 DESIGN = "design.csv"
+CONNECT_TIMEOUT = "10s"  # how long to try reaching a --scheduler address
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,7 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
     single-threaded worker processes (default: one per core)."""
     if scheduler:
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError) as exc:
             raise InputError("--scheduler", scheduler,
                              f"no Dask scheduler reachable ({type(exc).__name__})") from None
@@ -140,8 +141,8 @@ def run_design(job: Job, design: np.ndarray, out: Path, scheduler: str | None = 
                                                  float_format="%.17g")
                     path.with_suffix(".part").rename(path)
                     bar.update(len(records))
-    frames = [pd.read_csv(chunk_path(folder, k), keep_default_na=False,
-                          na_values=["", "nan", "NaN"]) for k, _ in enumerate(starts)]
+    frames = [pd.read_csv(chunk_path(folder, k), dtype={"message": str, "status": str})
+              for k, _ in enumerate(starts)]
     table = pd.concat(frames, ignore_index=True).sort_values("sample").reset_index(drop=True)
-    table["message"] = table["message"].fillna("").astype(str)
+    table["message"] = table["message"].fillna("")
     return table
