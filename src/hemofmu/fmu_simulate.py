@@ -84,10 +84,11 @@ class FmuRunner:
         self.start(start_values or {})
 
     def start(self, start_values: dict[str, float]) -> None:
-        """Set values before initialization and initialize at t = 0 s."""
+        """Set values before initialization (in one fmi2SetReal, so that parameter constraints
+        see the new set as a whole) and initialize at t = 0 s."""
         self.slave.setupExperiment(startTime=0.0)
-        for name, value in start_values.items():
-            self.set(name, value)
+        if start_values:
+            self.slave.setReal([self.vr[n] for n in start_values], list(start_values.values()))
         self.slave.enterInitializationMode()
         self.slave.exitInitializationMode()
         self.time = 0.0

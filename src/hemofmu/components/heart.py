@@ -63,10 +63,14 @@ class Ventricle(Component):
     intrathoracic) pressure; the correction is the ejection-rate term
     f = 1 - kR max(-dV/dt, 0). P_v appears on both sides through dV/dt = q_in + q_out,
     which depends on P_v through the valves: the equation is solved as an algebraic
-    residual, which makes the model a DAE.
+    residual, which makes the model a DAE. The correction acts on a positive active
+    pressure only: below the rest volume (V < V0, active term E < 0) it would be a negative
+    ventricular resistance kR E, and with an open valve of resistance R the residual's slope
+    1 + kR E / R reaches 0, i.e. Eq. 1 has no solution (seen in robustness sweeps as the
+    kernel's Newton failing); there E is taken without correction.
 
-        dV/dt = q_in + q_out
-        0 = P_v - [(V - V0) Emax e f + P0 (1 - e)(exp(kE V) - 1) + C]
+        dV/dt = q_in + q_out,   E = (V - V0) Emax e
+        0 = P_v - [E - max(E, 0) kR max(-dV/dt, 0) + P0 (1 - e)(exp(kE V) - 1) + C]
 
     | parameter | unit    | meaning                               |
     |-----------|---------|---------------------------------------|
@@ -102,8 +106,8 @@ class Ventricle(Component):
         pressure = c.algebraic("P_v", "mmHg", start=5.0, description="ventricular pressure")
         volume_rate = inlet.q + outlet.q
         c.der(volume, volume_rate)
-        correction = 1.0 - p["kR"] * ca.fmax(-volume_rate, 0.0)
-        active = (volume - p["V0"]) * p["Emax"] * activation * correction
+        elastic = (volume - p["V0"]) * p["Emax"] * activation
+        active = elastic - ca.fmax(elastic, 0.0) * p["kR"] * ca.fmax(-volume_rate, 0.0)
         passive = p["P0"] * (1.0 - activation) * (ca.exp(p["kE"] * volume) - 1.0)
         c.residual(pressure - (active + passive + p["C"]))
         c.residual(inlet.p - pressure)

@@ -5,7 +5,11 @@ A sample ends in one of four states, all of them data:
 - `refused`: a value is outside its declared bounds or breaks a parameter constraint
   (pacemaker systole longer than the beat ...): refused before any step, with the reason;
 - `failed`: the FMU stopped the run (fmi2Discard / fmi2Error), with the FMU's own message;
-- `no_cycle`: the run went on for the scenario's whole duration without settling.
+- `no_cycle`: the run went on for DURATION_FACTOR times the scenario's duration (360 s,
+  at least 270 beats, for `normal`) without a solver failure and without settling: the
+  beat-start states still change by more than the periodic tolerance from one common
+  period to the next. (Settling can take over 150 beats at a slow heart rate with large
+  compliances, which the scenario's own 120 s do not hold.)
 
 The heart is run beat by beat with one fmi2DoStep per beat (the kernel's own fixed steps
 and event location inside it), then the last beats are recorded on the output grid for the
@@ -32,6 +36,7 @@ from hemofmu.simulate import Experiment
 STATUSES = ("ok", "refused", "failed", "no_cycle")
 RECORDED_BEATS = 5  # beats on the output grid after the steady state, for the indices
 WHOLE_BEAT = 1e9  # s: an output interval longer than any beat: one fmi2DoStep per beat
+DURATION_FACTOR = 3.0  # a sample may run this many times its scenario's duration
 
 
 @dataclass
@@ -78,13 +83,14 @@ def run_sample(runner: FmuRunner, messages: list[str], base: Model, changes: dic
     try:
         model = base.with_values(changes)
     except InputError as exc:
-        return Outcome("refused", exc.message if exc.key == "-" else f"{exc.key}: {exc.message}")
+        single = exc.key in changes or base.dae.aliases.get(exc.key) in changes
+        return Outcome("refused", f"{exc.key}: {exc.message}" if single else exc.message)
     messages.clear()
     try:
         runner.restart(parameter_values(model))
     except FMICallException as exc:
         return Outcome("refused", first_message(messages, str(exc)))
-    experiment = Experiment(model.scenario.duration)
+    experiment = Experiment(DURATION_FACTOR * model.scenario.duration)
     try:
         stepper = FmuStepper(runner, model.dae, WHOLE_BEAT)
         settled = run_loop(model.dae, model.parameters, stepper, experiment.duration, True,

@@ -1,7 +1,7 @@
 """Robustness sweep: every tunable parameter scaled at random, how often runs fail, and why.
 
 Each of N samples scales every tunable non-zero parameter of a scenario by its own
-log-uniform factor in [1/1.5, 1.5] (hemofmu.studies.ranges.robustness_ranges), runs it on
+log-uniform factor in [0.5, 1.5] (hemofmu.studies.ranges.robustness_ranges), runs it on
 the study engine and sorts the outcomes: refused at the parameter, failed in the FMU (by
 message, numbers stripped), no steady cycle, ok.
 """
@@ -20,10 +20,10 @@ from hemofmu.studies.evaluate import STATUSES
 from hemofmu.studies.ranges import robustness_ranges
 
 
-def robustness_design(scenario: str, n: int, seed: int, factor: float = 1.5
+def robustness_design(scenario: str, n: int, seed: int, spread: float = 0.5
                       ) -> tuple[tuple[str, ...], np.ndarray]:
     """(parameter names, N x D values): log-uniform factors (linear for negative values)."""
-    ranges = robustness_ranges(load_model(scenario), factor)
+    ranges = robustness_ranges(load_model(scenario), spread)
     unit = np.random.default_rng(seed).random((n, len(ranges)))
     lows = np.array([r.transformed_bounds()[0] for r in ranges])
     highs = np.array([r.transformed_bounds()[1] for r in ranges])
