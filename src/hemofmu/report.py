@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hemofmu.demo.morris import DEMO_INDEX, morris_demo, morris_markdown
 from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
 from hemofmu.fig5 import fig5
 from hemofmu.outputs import write_outputs
@@ -61,6 +62,7 @@ def build_report(out: Path) -> Path:
     fig5_table = fig5(runs["normal"].result, out)
     fit = fit_and_validate()
     control = pump_control_study()
+    morris = morris_demo(out / "gsa_morris")
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the compiled kernel of its netlist (the FMU's Radau "
@@ -98,6 +100,7 @@ def build_report(out: Path) -> Path:
         "1 /min), each trial 25 s from one warm state and judged on its last 10 beats.", "",
         control_markdown(control), "",
         "![Pump controller](pump_control.png)", "",
+        morris_markdown(morris, f"gsa_morris/morris_{DEMO_INDEX}.png"),
     ])
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),

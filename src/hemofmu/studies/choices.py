@@ -7,6 +7,8 @@ from hemofmu.indices import BEAT_INDICES, WINDOW_INDICES
 
 METHODS = ("sobol", "morris")
 DEFAULT_INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg")
+COHORT_INDICES = ("total_systemic_flow_l_min", "la_mean_mmhg", "aortic_mean_mmhg",
+                  "cardiac_output_l_min")
 KNOWN_INDICES = ("heart_rate_bpm", *BEAT_INDICES, *WINDOW_INDICES)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hemofmu.studies.choices import DEFAULT_INDICES, METHODS
+from hemofmu.studies.choices import COHORT_INDICES, DEFAULT_INDICES, METHODS
 
 
 def cmd_gsa(args: argparse.Namespace) -> int:
@@ -20,6 +20,20 @@ def cmd_gsa(args: argparse.Namespace) -> int:
     print(f"{c['samples']} samples: {c['ok']} ok, {c['refused']} refused, {c['failed']} failed, "
           f"{c['no_cycle']} without steady cycle; {c['blocks_used']} of {c['blocks']} blocks "
           f"analysed; wrote {args.out}/indices.json, samples.csv, {args.method}_*.png")
+    return 0
+
+
+def cmd_cohort(args: argparse.Namespace) -> int:
+    """A virtual cohort of a scenario on Dask; writes OUT/patients.csv, cohort.json, figures."""
+    from hemofmu.studies.cohort import run_cohort
+
+    report = run_cohort(args.scenario, args.n, Path(args.distributions), Path(args.out),
+                        tuple(args.indices), tuple(args.criterion), args.seed,
+                        scheduler=args.scheduler, workers=args.workers, chunk_size=args.chunk)
+    print(f"{report['patients']} patients: {report['ok']} ok, {report['refused']} refused, "
+          f"{report['failed']} failed, {report['no_cycle']} without steady cycle; "
+          f"{report['meeting_criteria']} meet {' and '.join(args.criterion) or 'no criterion'}; "
+          f"wrote {args.out}/patients.csv, cohort.json, histograms.png, scatter.png")
     return 0
 
 
@@ -48,3 +62,15 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     gsa.add_argument("--seed", type=int, default=1)
     engine_arguments(gsa)
     gsa.set_defaults(func=cmd_gsa)
+    cohort = sub.add_parser("cohort", help="a virtual cohort: patients drawn from distributions")
+    cohort.add_argument("scenario")
+    cohort.add_argument("--n", type=int, required=True, help="patients")
+    cohort.add_argument("--distributions", required=True, help="distributions TOML "
+                        "(hemofmu.studies.cohort)")
+    cohort.add_argument("--indices", nargs="+", default=list(COHORT_INDICES),
+                        help="summary indices (the first two are scattered)")
+    cohort.add_argument("--criterion", action="append", default=[], metavar="INDEX>=VALUE",
+                        help="count the patients meeting it (repeatable: all must hold)")
+    cohort.add_argument("--seed", type=int, default=1)
+    engine_arguments(cohort)
+    cohort.set_defaults(func=cmd_cohort)

@@ -6,7 +6,8 @@ have hemofmu installed. The FMU is built once on the client and its bytes scatte
 workers; each worker thread keeps one FMU instance (fmi2Reset between samples). A task is a
 chunk of samples; each finished chunk is written to OUT/chunks/ at once, so memory stays flat
 with the number of samples and an interrupted run resumes from the chunks already there
-(OUT/design.csv holds the sample values; a different design in the same folder is refused).
+(OUT/design.csv holds the sample values, OUT/kernel.txt the kernel's name; a different
+design or kernel in the same folder is refused).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from hemofmu.studies.evaluate import run_sample
 
 CHUNKS = "chunks"
 DESIGN = "design.csv"
+KERNEL = "kernel.txt"  # the compiled kernel the chunks were run with
 CONNECT_TIMEOUT = "10s"  # how long to try reaching a --scheduler address
 
 
@@ -90,15 +92,16 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
             yield client
         return
     with LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                      processes=True, dashboard_address=None,
+                      processes=True, dashboard_address=":0",
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         yield client
 
 
-def prepared_folder(out: Path, names: tuple[str, ...], design: np.ndarray) -> Path:
-    """OUT with its design.csv written, or checked against an earlier run's (to resume)."""
+def prepared_folder(out: Path, names: tuple[str, ...], design: np.ndarray, kernel: str) -> Path:
+    """OUT with its design.csv and kernel name written, or checked against an earlier run's
+    (to resume: same samples, same compiled model)."""
     (out / CHUNKS).mkdir(parents=True, exist_ok=True)
-    path = out / DESIGN
+    path, kernel_file = out / DESIGN, out / KERNEL
     frame = pd.DataFrame(design, columns=list(names))
     if path.exists():
         earlier = pd.read_csv(path)
@@ -106,8 +109,12 @@ def prepared_folder(out: Path, names: tuple[str, ...], design: np.ndarray) -> Pa
                 not np.allclose(earlier.to_numpy(), design, rtol=1e-12, atol=0.0):
             raise InputError(str(path), "-", "this folder holds a different study: use another "
                                              "--out or remove it")
+        if not kernel_file.exists() or kernel_file.read_text().strip() != kernel:
+            raise InputError(str(kernel_file), "-", f"the finished chunks come from another "
+                                                    f"kernel than {kernel}: remove the folder")
     else:
         frame.to_csv(path, index=False, float_format="%.17g")
+        kernel_file.write_text(kernel + "\n")
     return out / CHUNKS
 
 
@@ -121,11 +128,11 @@ def run_design(job: Job, design: np.ndarray, out: Path, scheduler: str | None = 
                show_progress: bool = True) -> pd.DataFrame:
     """Every row of `design` (values of `job.names`, their units) run to periodic steady state;
     the table of samples, statuses, messages and indices, sorted by sample number."""
-    folder = prepared_folder(out, job.names, design)
+    fmu = kernel_of(load_model(job.scenario, Path(job.root) if job.root else None))
+    folder = prepared_folder(out, job.names, design, fmu.name)
     starts = range(0, len(design), chunk_size)
     pending = [k for k, _ in enumerate(starts) if not chunk_path(folder, k).exists()]
     if pending:
-        fmu = kernel_of(load_model(job.scenario, Path(job.root) if job.root else None))
         with dask_client(scheduler, workers) as client:
             shared = client.scatter(fmu.read_bytes(), broadcast=True)
             futures = {client.submit(evaluate_chunk, job, shared, starts[k],

@@ -12,8 +12,8 @@ A sample ends in one of four states, all of them data:
   compliances, which the scenario's own 120 s do not hold.)
 
 The heart is run beat by beat with one fmi2DoStep per beat (the kernel's own fixed steps
-and event location inside it), then the last beats are recorded on the output grid for the
-indices (hemofmu.indices.summarize).
+and event location inside it), then one more beat (one common period of heart and pump) is
+recorded on the output grid for the indices (hemofmu.indices.summarize).
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ from hemofmu.runloop import PHASE_STATE, LoopOutcome, run_loop
 from hemofmu.simulate import Experiment
 
 STATUSES = ("ok", "refused", "failed", "no_cycle")
-RECORDED_BEATS = 5  # beats on the output grid after the steady state, for the indices
+RECORDED_BEATS = 1  # beats (rounded up to common periods) recorded for the indices: at periodic
+# steady state (1e-3) more identical beats add nothing but run time (the recording on the 2 ms
+# output grid was 58 % of a sample)
 WHOLE_BEAT = 1e9  # s: an output interval longer than any beat: one fmi2DoStep per beat
 DURATION_FACTOR = 3.0  # a sample may run this many times its scenario's duration
 
@@ -64,10 +66,11 @@ def applied(model: Model) -> np.ndarray:
 
 
 def last_beats(runner: FmuRunner, model: Model, settled: LoopOutcome) -> Result:
-    """Record RECORDED_BEATS (common periods of heart and pump) beats from the settled state."""
+    """Record RECORDED_BEATS beats (whole common periods of heart and pump) from the settled
+    state."""
     dae, p = model.dae, applied(model)
     period = 1.0 / phase_rates(dae, p)[PHASE_STATE]  # s
-    beats = RECORDED_BEATS * settled.common_period
+    beats = -(-RECORDED_BEATS // settled.common_period) * settled.common_period
     stepper = FmuStepper(runner, dae, Experiment(1.0).output_interval)
     end = runner.time + beats * period + 1e-6
     outcome = run_loop(dae, p, stepper, end, False, (math.inf, 0), (), None)
