@@ -1,5 +1,5 @@
 """Failure rate at the robustness ranges (issue 12 point 4): N samples of `normal` with every
-tunable parameter scaled log-uniformly in [1/1.5, 1.5]; counts and causes as JSON."""
+tunable parameter scaled log-uniformly in [0.5, 1.5]; counts and causes as JSON."""
 
 from __future__ import annotations
 
