@@ -19,25 +19,21 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Model,
     FMU2Slave,
-    defaultCallbacks,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
     fmi2Discard,
     fmi2Error,
     fmi2LastSuccessfulTime,
     fmi2Terminated,
-    printLogMessage,
 )
-from fmpy.logging import addLoggerProxy
 
+from hemofmu.fmu.instance import collecting_callbacks
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
 
 MARKER = 77.123456789  # a heart rate whose 8 bytes are found in a serialized state
-UNSOLVABLE_KE = 0.5  # 1/ml: accepted (within its bounds), and the right ventricle fails
+UNSOLVABLE_INLET = 1e12  # mmHg at the pump's inlet: accepted (inputs are unbounded), and
+#                         the pump's equations cannot follow it
 
 
 class Unzipped:
@@ -155,39 +151,10 @@ def test_a_deserialized_state_with_a_non_finite_value_is_refused(normal: Unzippe
     slave.freeInstance()
 
 
-class Messages:
-    """FMI callbacks whose logger keeps each message, formatted by fmpy's native proxy.
-
-    fmpy's proxy remembers one Python logger for the whole process, so `restore` hands it
-    back to fmpy's default callbacks when the test is done."""
-
-    def __init__(self) -> None:
-        self.texts: list[str] = []
-        libc = ctypes.CDLL(None)
-        libc.calloc.restype = ctypes.c_void_p
-        libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
-        libc.free.argtypes = [ctypes.c_void_p]
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(self.keep)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
-        addLoggerProxy(ctypes.byref(self.callbacks))
-
-    def keep(self, env: object, instance: bytes, status: int, category: bytes,
-             message: bytes) -> None:
-        self.texts.append(message.decode())
-
-    @staticmethod
-    def restore() -> None:
-        defaultCallbacks.logger = fmi2CallbackLoggerTYPE(printLogMessage)
-        addLoggerProxy(ctypes.byref(defaultCallbacks))
-
-
 @pytest.fixture
-def messages() -> Iterator[Messages]:
-    kept = Messages()
-    yield kept
-    kept.restore()
+def messages() -> list[str]:
+    """The log messages of an instance made with `collecting_callbacks(messages)`."""
+    return []
 
 
 def status_of(call: Callable[[], object]) -> int:
@@ -200,26 +167,28 @@ def status_of(call: Callable[[], object]) -> int:
 
 
 def test_a_discarded_step_leaves_the_step_failed_state_and_names_the_change(
-        normal: Unzipped, messages: Messages) -> None:
-    slave = initialized(normal.slave("failing", messages.callbacks))
+        messages: list[str]) -> None:
+    pump = Unzipped(kernel_of(load_model("polvad", folder=UNITS)))
+    slave = initialized(pump.slave("failing", collecting_callbacks(messages)))
     slave.doStep(0.0, 1.0)
     good = slave.getFMUstate()
-    pressure = [normal.vr["P_lv"]]
-    at_good = slave.getReal(pressure)
-    slave.setReal([normal.vr["RH.ventricle.kE"]], [UNSOLVABLE_KE])
+    flow = [pump.vr["Q_out"]]
+    at_good = slave.getReal(flow)
+    slave.setReal([pump.vr["P_max"], pump.vr["P_in"]], [150.0, UNSOLVABLE_INLET])
     assert status_of(lambda: slave.doStep(1.0, 1.0)) == fmi2Discard
-    assert "changed since the last good point: RH.ventricle.kE = 0.5" in messages.texts[-1]
+    assert messages[-1].endswith("parameters changed since the last good point: P_max = 150")
     failed_at = slave.getRealStatus(fmi2LastSuccessfulTime)
     assert 1.0 <= failed_at < 2.0
     assert slave.getBooleanStatus(fmi2Terminated)
-    assert np.isfinite(slave.getReal(pressure)).all()
+    assert np.isfinite(slave.getReal(flow)).all()
     assert status_of(lambda: slave.doStep(failed_at, 0.5)) == fmi2Error
-    assert status_of(lambda: slave.setReal([normal.vr["HR"]], [80.0])) == fmi2Error
-    assert "not allowed in the current state" in messages.texts[-1]
+    assert status_of(lambda: slave.setReal([pump.vr["P_in"]], [10.0])) == fmi2Error
+    assert "not allowed in the current state" in messages[-1]
     slave.setFMUstate(good)
-    assert slave.getReal(pressure) == at_good
+    assert slave.getReal(flow) == at_good
     assert not slave.getBooleanStatus(fmi2Terminated)
     slave.doStep(1.0, 1.0)
     slave.freeFMUstate(good)
     slave.terminate()
     slave.freeInstance()
+    shutil.rmtree(pump.folder, ignore_errors=True)

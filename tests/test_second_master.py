@@ -19,6 +19,10 @@ from hemofmu.model.scenarios import UNITS, load_scenario, scenario_names
 STEP = 0.01  # s
 DURATION = 2.0  # s
 NANOSECONDS = 1e9
+# libcosim counts time in integer nanoseconds, so its communication points can differ from
+# fmpy's by an ulp; a valve event is located to 1e-10 s, and that much shift of an event
+# time moves a pump flow of 500 ml/s by 5e-8 ml: the masters agree to 1e-7, not to round-off
+AGREEMENT = 1e-7
 
 
 def shipped() -> dict[str, tuple[str, str]]:
@@ -57,4 +61,4 @@ def test_libcosim_and_fmpy_agree(netlist: str) -> None:
     finally:
         runner.close()
     theirs = libcosim_outputs(str(fmu), [v.valueReference for v in outputs])
-    assert np.allclose(theirs, ours, rtol=1e-9, atol=1e-9)
+    assert np.allclose(theirs, ours, rtol=AGREEMENT, atol=AGREEMENT)

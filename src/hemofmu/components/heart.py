@@ -35,11 +35,14 @@ class Pacemaker(Component):
     """
 
     parameters = (
-        ParameterSpec("HR", "1/min", "heart rate", maximum=300.0),
-        ParameterSpec("Tsys0", "s", "systole duration at zero rate"),
-        ParameterSpec("ksys", "s^2", "systole shortening with rate", positive=False),
-        ParameterSpec("AV_delay", "s", "atrial onset before ventricular onset", maximum=0.4),
-        ParameterSpec("Tas", "s", "atrial systole duration", maximum=0.4),
+        ParameterSpec("HR", "1/min", "heart rate", minimum=20.0, maximum=300.0),
+        ParameterSpec("Tsys0", "s", "systole duration at zero rate", minimum=0.05,
+                      maximum=2.0),
+        ParameterSpec("ksys", "s^2", "systole shortening with rate", positive=False,
+                      minimum=0.0, maximum=1.0),
+        ParameterSpec("AV_delay", "s", "atrial onset before ventricular onset", minimum=0.02,
+                      maximum=0.4),
+        ParameterSpec("Tas", "s", "atrial systole duration", minimum=0.02, maximum=0.4),
     )
 
     def equations(self, c: Scope, p: dict[str, ca.SX]) -> None:
@@ -79,10 +82,14 @@ class Ventricle(Component):
     intrathoracic) pressure; the correction is the ejection-rate term
     f = 1 - kR max(-dV/dt, 0). P_v appears on both sides through dV/dt = q_in + q_out,
     which depends on P_v through the valves: the equation is solved as an algebraic
-    residual, which makes the model a DAE.
+    residual, which makes the model a DAE. The correction acts on a positive active
+    pressure only: below the rest volume (V < V0, active term E < 0) it would be a negative
+    ventricular resistance kR E, and with an open valve of resistance R the residual's slope
+    1 + kR E / R reaches 0, i.e. Eq. 1 has no solution (seen in robustness sweeps as the
+    kernel's Newton failing); there E is taken without correction.
 
-        dV/dt = q_in + q_out
-        0 = P_v - [(V - V0) Emax e f + P0 (1 - e)(exp(kE V) - 1) + C]
+        dV/dt = q_in + q_out,   E = (V - V0) Emax e
+        0 = P_v - [E - max(E, 0) kR max(-dV/dt, 0) + P0 (1 - e)(exp(kE V) - 1) + C]
 
     | parameter | unit    | meaning                               |
     |-----------|---------|---------------------------------------|
@@ -99,12 +106,14 @@ class Ventricle(Component):
     """
 
     parameters = (
-        ParameterSpec("Emax", "mmHg/ml", "end-systolic elastance"),
-        ParameterSpec("V0", "ml", "rest volume", positive=False),
-        ParameterSpec("P0", "mmHg", "passive curve scale"),
-        ParameterSpec("kE", "1/ml", "passive curve exponent"),
-        ParameterSpec("kR", "s/ml", "ejection-rate correction", positive=False),
-        ParameterSpec("C", "mmHg", "external pressure offset", positive=False),
+        ParameterSpec("Emax", "mmHg/ml", "end-systolic elastance", minimum=0.01, maximum=20.0),
+        ParameterSpec("V0", "ml", "rest volume", positive=False, minimum=0.0, maximum=300.0),
+        ParameterSpec("P0", "mmHg", "passive curve scale", minimum=0.01, maximum=50.0),
+        ParameterSpec("kE", "1/ml", "passive curve exponent", minimum=1e-4, maximum=0.2),
+        ParameterSpec("kR", "s/ml", "ejection-rate correction", positive=False,
+                      minimum=0.0, maximum=0.05),
+        ParameterSpec("C", "mmHg", "external pressure offset", positive=False,
+                      minimum=-30.0, maximum=30.0),
     )
     options: ClassVar[dict[str, float]] = {"start_volume": 120.0}
 
@@ -116,8 +125,8 @@ class Ventricle(Component):
         pressure = c.algebraic("P_v", "mmHg", start=5.0, description="ventricular pressure")
         volume_rate = inlet.q + outlet.q
         c.der(volume, volume_rate)
-        correction = 1.0 - p["kR"] * ca.fmax(-volume_rate, 0.0)
-        active = (volume - p["V0"]) * p["Emax"] * activation * correction
+        elastic = (volume - p["V0"]) * p["Emax"] * activation
+        active = elastic - ca.fmax(elastic, 0.0) * p["kR"] * ca.fmax(-volume_rate, 0.0)
         passive = p["P0"] * (1.0 - activation) * (ca.exp(p["kE"] * volume) - 1.0)
         c.residual(pressure - (active + passive + p["C"]))
         c.residual(inlet.p - pressure)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from hemofmu.demo.fig5 import fig5
+from hemofmu.demo.morris import DEMO_INDEX, morris_demo, morris_markdown
 from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
 from hemofmu.demo.vad_identification import identification_section
 from hemofmu.fmu.scenario_run import Run, run_scenario, write_run
@@ -63,6 +64,7 @@ def build_report(out: Path) -> Path:
     fit = fit_and_validate()
     control = pump_control_study()
     identification = identification_section(out)
+    morris = morris_demo(out / "gsa_morris")
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the compiled kernel of its netlist (the FMU's Radau "
@@ -108,6 +110,7 @@ def build_report(out: Path) -> Path:
         control_markdown(control), "",
         "![Pump controller](pump_control.png)", "",
         identification,
+        morris_markdown(morris, f"gsa_morris/morris_{DEMO_INDEX}.png"),
     ])
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
