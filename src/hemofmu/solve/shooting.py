@@ -74,80 +74,130 @@ class Shooting:
 
 
 class Sensitivities:
-    """CasADi functions for the exact derivatives of a beat: segments and event jumps."""
+    """CasADi functions for the exact derivatives of a beat: segments and event jumps.
 
-    def __init__(self, solver: ReferenceSolver) -> None:
+    The derivative matrix `total` of a beat has the rows [x; q] (the state and the
+    quadratures of `integrands` over the beat so far) and the columns [x0; dp] (the
+    beat-start state and k parameter directions: p = p0 + directions @ dp). Without
+    directions and integrands it is the plain dx/dx0.
+    """
+
+    def __init__(self, solver: ReferenceSolver, directions: np.ndarray | None = None,
+                 integrands: ca.SX | None = None) -> None:
         dae = solver.dae
         self.solver = solver
-        nx, nz = dae.x.numel(), dae.z.numel()
-        npar = dae.p.numel() + dae.u.numel() + dae.m.numel()
+        nx, nz, n_p, nu = dae.x.numel(), dae.z.numel(), dae.p.numel(), dae.u.numel()
+        npar = n_p + nu + dae.m.numel()
+        self.directions = np.zeros((n_p, 0)) if directions is None else np.asarray(directions)
+        integrands = ca.SX(0, 1) if integrands is None else integrands
+        self.nx, self.nq, self.k = nx, integrands.numel(), self.directions.shape[1]
         x0, zg, pp = ca.MX.sym("x0", nx), ca.MX.sym("z", nz), ca.MX.sym("pp", npar + 2)
-        p, u = pp[:dae.p.numel()], pp[dae.p.numel():dae.p.numel() + dae.u.numel()]
-        m, t0 = pp[dae.p.numel() + dae.u.numel():npar], pp[npar]
+        dp = ca.MX.sym("dp", self.k)
+        full = ca.vertcat(pp[:n_p] + ca.mtimes(ca.DM(self.directions), dp), pp[n_p:])
+        p, u, m, t0 = full[:n_p], full[n_p:n_p + nu], full[n_p + nu:npar], full[npar]
         z0 = solver.solve_z(zg, ca.vertcat(t0, x0, u, p, m))
-        xf = ca.integrator("idas_sens", "idas", solver._scaled, 0.0, [1.0], {
+        problem = dict(solver._scaled)
+        if self.nq:
+            tau, scaled_p = problem["t"], problem["p"]
+            start, length = scaled_p[npar], scaled_p[npar + 1]
+            problem["quad"] = ca.substitute(integrands, dae.t, start + tau * length) * length
+        out = ca.integrator("idas_sens", "idas", problem, 0.0, [1.0], {
             "abstol": solver.atol, "reltol": solver.rtol, "max_num_steps": 100000,
             "calc_ic": False, "step0": SENSITIVITY_STEP0,
-            "disable_internal_warnings": True})(x0=x0, z0=z0, p=pp)["xf"]
-        self.segment_map = ca.Function("segment", [x0, zg, pp], [ca.jacobian(xf, x0)])
-        self.jump_map = _jump_terms(dae)
+            "disable_internal_warnings": True})(x0=x0, z0=z0, p=full)
+        w = ca.vertcat(out["xf"], out["qf"]) if self.nq else out["xf"]
+        self.segment_map = ca.Function("segment", [x0, zg, pp, dp],
+                                       [ca.jacobian(w, x0), ca.jacobian(w, dp), out["qf"]])
+        self.jump_map = _jump_terms(dae, integrands)
 
-    def segment(self, s: State, h: float) -> np.ndarray:
-        """d x(s.t + h) / d x(s.t) with the modes of s (identity for an empty segment); a
-        segment IDAS gives up on is differentiated as two halves."""
+    def start(self) -> np.ndarray:
+        """The derivative matrix at the beat start: dx/dx0 = I, everything else 0."""
+        total = np.zeros((self.nx + self.nq, self.nx + self.k))
+        total[:self.nx, :self.nx] = np.eye(self.nx)
+        return total
+
+    def segment(self, s: State, h: float, total: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The derivative matrix and the quadratures' increment over [s.t, s.t + h] with the
+        modes of s; a segment IDAS gives up on is differentiated as two halves."""
         if h <= 1e-12:
-            return np.eye(len(s.x))
+            return total, np.zeros(self.nq)
         try:
             with c_stderr_silenced():
-                return np.asarray(self.segment_map(s.x, s.z,
-                                                   np.concatenate([s.p, s.u, s.m, [s.t, h]])))
+                jx, jp, q = (np.asarray(v) for v in self.segment_map(
+                    s.x, s.z, np.concatenate([s.p, s.u, s.m, [s.t, h]]), np.zeros(self.k)))
         except RuntimeError as exc:
             if h < 1e-6:
                 raise SimulationError(f"IDAS sensitivities failed on [{s.t:.6f}, "
                                       f"{s.t + h:.6f}] s") from exc
-        xs, zs = self.solver.advance(s.t, h / 2, s.x, s.z, s.u, s.p, s.m, 1)
-        middle = s.moved(s.t + h / 2, xs[:, 0], zs[:, 0])
-        return self.segment(middle, h / 2) @ self.segment(s, h / 2)
+            xs, zs = self.solver.advance(s.t, h / 2, s.x, s.z, s.u, s.p, s.m, 1)
+            middle = s.moved(s.t + h / 2, xs[:, 0], zs[:, 0])
+            first, q_first = self.segment(s, h / 2, total)
+            second, q_second = self.segment(middle, h / 2, first)
+            return second, q_first + q_second
+        new = jx @ total[:self.nx]
+        new[:, self.nx:] += jp
+        new[self.nx:] += total[self.nx:]
+        return new, q.ravel()
 
-    def jump(self, before: State, after: State, sens: np.ndarray) -> np.ndarray:
-        """S+ from S- at an event: the guard that crossed fixes dtau/dx0, the rates jump."""
+    def rates(self, s: State) -> np.ndarray:
+        """d[x; q]/dt at s (its algebraics made consistent first)."""
+        z = self.solver.consistent_z(s.t, s.x, s.z, s.u, s.p, s.m)
+        f, q = self.jump_map(s.t, s.x, z, s.u, s.p, s.m)[:2]
+        return np.concatenate([np.asarray(f).ravel(), np.asarray(q).ravel()])
+
+    def jump(self, before: State, after: State, total: np.ndarray) -> np.ndarray:
+        """The derivative matrix just after an event from the one just before: the guard that
+        crossed fixes d(tau)/d[x0; dp], the rates jump."""
         z = self.solver.consistent_z(before.t, before.x, before.z, before.u, before.p, before.m)
         signed = self.solver.signed_guards(before.t, before.x, z, before.u, before.p, before.m)
         i = int(np.argmin(signed))
-        f_minus, g_x, g_t = (np.asarray(v) for v in self.jump_map(
+        f_minus, q_minus, g_x, g_t, g_p = (np.asarray(v) for v in self.jump_map(
             before.t, before.x, z, before.u, before.p, before.m))
-        f_plus = np.asarray(self.jump_map(after.t, after.x, after.z, after.u, after.p,
-                                          after.m)[0])
+        f_plus, q_plus = (np.asarray(v) for v in self.jump_map(
+            after.t, after.x, after.z, after.u, after.p, after.m)[:2])
         rate = float(g_t[i, 0] + g_x[i] @ f_minus[:, 0])
-        dtau = -(g_x[i] @ sens) / rate
-        return sens + (f_minus - f_plus) @ dtau[None, :]
+        explicit = np.concatenate([np.zeros(self.nx), g_p[i] @ self.directions])
+        dtau = -(g_x[i] @ total[:self.nx] + explicit) / rate
+        change = np.concatenate([f_minus[:, 0] - f_plus[:, 0], q_minus[:, 0] - q_plus[:, 0]])
+        return total + change[:, None] @ dtau[None, :]
 
 
-def _jump_terms(dae: Dae) -> ca.Function:
-    """(t, x, z, u, p, m) -> (ode, dg/dx, dg/dt) with z eliminated through the algebraics."""
+def _jump_terms(dae: Dae, integrands: ca.SX) -> ca.Function:
+    """(t, x, z, u, p, m) -> (ode, integrands, dg/dx, dg/dt, dg/dp), z eliminated through
+    the algebraics."""
     a_z = ca.jacobian(dae.alg, dae.z)
-    dz_dx = -ca.solve(a_z, ca.jacobian(dae.alg, dae.x))
-    dz_dt = -ca.solve(a_z, ca.jacobian(dae.alg, dae.t))
     g_z = ca.jacobian(dae.guard, dae.z)
-    g_x = ca.jacobian(dae.guard, dae.x) + g_z @ dz_dx
-    g_t = ca.jacobian(dae.guard, dae.t) + g_z @ dz_dt
-    return dae.function("jump_terms", [dae.ode, g_x, g_t], ["ode", "g_x", "g_t"])
+    g_x, g_t, g_p = (ca.jacobian(dae.guard, v) - g_z @ ca.solve(a_z, ca.jacobian(dae.alg, v))
+                     for v in (dae.x, dae.t, dae.p))
+    return dae.function("jump_terms", [dae.ode, integrands, g_x, g_t, g_p],
+                        ["ode", "q", "g_x", "g_t", "g_p"])
+
+
+def beat_derivatives(solver: ReferenceSolver, sens: Sensitivities, s: State, t_end: float,
+                     experiment: Experiment, total: np.ndarray | None = None
+                     ) -> tuple[State, np.ndarray, np.ndarray]:
+    """From s to t_end: the hybrid state there, the derivative matrix (continuing `total`,
+    default the identity at s) and the quadratures of the integrands over [s.t, t_end]."""
+    total = sens.start() if total is None else total
+    quadratures = np.zeros(sens.nq)
+    while True:
+        end, event = next_event(solver, s, t_end, experiment.output_interval,
+                                experiment.event_time_tolerance)
+        total, increment = sens.segment(s, end.t - s.t, total)
+        quadratures += increment
+        if not event:
+            return end, total, quadratures
+        after = settled(solver, end, end.p)
+        if np.any(after.m != end.m):
+            total = sens.jump(end, after, total)
+        s = after
 
 
 def beat_map(solver: ReferenceSolver, sens: Sensitivities, s: State, t_end: float,
              experiment: Experiment) -> tuple[State, np.ndarray]:
     """Phi: the hybrid state at t_end (s) from s, and the exact dx(t_end)/dx(s.t)."""
-    total = np.eye(len(s.x))
-    while True:
-        end, event = next_event(solver, s, t_end, experiment.output_interval,
-                                experiment.event_time_tolerance)
-        total = sens.segment(s, end.t - s.t) @ total
-        if not event:
-            return end, total
-        after = settled(solver, end, end.p)
-        if np.any(after.m != end.m):
-            total = sens.jump(end, after, total)
-        s = after
+    end, total, _ = beat_derivatives(solver, sens, s, t_end, experiment)
+    return end, total
 
 
 def final_parameters(model: Model) -> np.ndarray:
@@ -189,24 +239,37 @@ class VolumeConstraint:
         volume = dae.y[dae.index("y", "V_total")]
         if ca.depends_on(volume, ca.vertcat(dae.z, dae.d, dae.t, dae.m)):
             raise ValueError("V_total depends on more than the states and parameters")
-        f = ca.Function("volume", [dae.x, dae.p], [volume, ca.jacobian(volume, dae.x)])
+        gap = volume - dae.p[dae.index("p", "blood_volume")]
+        f = ca.Function("volume", [dae.x, dae.p], [gap, ca.jacobian(gap, dae.x),
+                                                   ca.jacobian(gap, dae.p)])
         self.function, self.p = f, p
-        self.target = float(p[dae.index("p", "blood_volume")])
 
     def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """V(x) - blood_volume (ml) and dV/dx."""
-        value, grad = self.function(x, self.p)
-        return float(value) - self.target, np.asarray(grad).ravel()
+        value, grad, _ = self.function(x, self.p)
+        return float(value), np.asarray(grad).ravel()
+
+    def parameter_gradient(self, x: np.ndarray) -> np.ndarray:
+        """d(V(x) - blood_volume)/dp (ml per parameter unit)."""
+        return np.asarray(self.function(x, self.p)[2]).ravel()
+
+
+def bordered_solve(monodromy: np.ndarray, rhs: np.ndarray, volume_rhs: np.ndarray,
+                   volume_grad: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """X from the bordered system [M - I; dV/dx] X = [rhs; volume_rhs] (columns of rhs),
+    solved by least squares in the states scaled by `scale`."""
+    jac = (monodromy - np.eye(len(scale))) * scale[None, :] / scale[:, None]
+    norm = np.linalg.norm(volume_grad * scale)
+    a = np.vstack([jac, (volume_grad * scale / norm)[None, :]])
+    b = np.vstack([rhs / scale[:, None], volume_rhs[None, :] / norm])
+    return np.linalg.lstsq(a, b, rcond=None)[0] * scale[:, None]
 
 
 def newton_step(monodromy: np.ndarray, residual: np.ndarray, volume_gap: float,
                 volume_grad: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """dx from the bordered system [M - I; dV/dx] dx = -[F; V - V_blood], scaled by `scale`."""
-    jac = (monodromy - np.eye(len(residual))) * scale[None, :] / scale[:, None]
-    row = volume_grad * scale / np.linalg.norm(volume_grad * scale)
-    a = np.vstack([jac, row[None, :]])
-    b = -np.concatenate([residual / scale, [volume_gap / np.linalg.norm(volume_grad * scale)]])
-    return np.linalg.lstsq(a, b, rcond=None)[0] * scale
+    return bordered_solve(monodromy, -residual[:, None], np.array([-volume_gap]), volume_grad,
+                          scale)[:, 0]
 
 
 def floquet_multipliers(monodromy: np.ndarray) -> np.ndarray:
@@ -250,6 +313,48 @@ def shoot(model: Model, experiment: Experiment | None = None,
         s = State(s.t, x, z, s.u, s.p, m, s.d)
     raise SimulationError(f"{model.scenario.name}: shooting did not converge: iteration "
                           f"{MAX_ITERATIONS}, residual {residuals[-1]:.3e}")
+
+
+@dataclass(frozen=True)
+class SteadyStateSensitivity:
+    """Derivatives of the periodic steady state w.r.t. k parameter directions."""
+
+    period: float  # s, the beat
+    d_period: np.ndarray  # dT/dp (k)
+    quadratures: np.ndarray  # integrals of the integrands over the beat (nq)
+    d_quadratures: np.ndarray  # their total derivatives (nq x k), steady-state shift included
+    d_state: np.ndarray  # d x0*/dp (nx x k); rows of the held states are 0
+
+
+def period_gradient(dae: Dae, p: np.ndarray, period: float) -> np.ndarray:
+    """dT/dp of the heart period T = 1/rate (s per parameter unit), from the phase rate."""
+    rates = dae.f_phase_rates(dae.p)[dae.phase_names.index(PHASE_STATE)]
+    gradient = ca.Function("rate_gradient", [dae.p], [ca.jacobian(rates, dae.p)])(p)
+    rate = phase_rates(dae, p)[PHASE_STATE]
+    return -period / rate * np.asarray(gradient).ravel()
+
+
+def steady_state_sensitivity(model: Model, found: Shooting, solver: ReferenceSolver,
+                             sens: Sensitivities, experiment: Experiment
+                             ) -> SteadyStateSensitivity:
+    """One beat from the converged state with parameter sensitivities; the shift of the
+    steady state from the bordered system [M - I; dV/dx] dx0 = -[dPhi/dp; dV/dp]."""
+    dae, s, nx = model.dae, found.state, sens.nx
+    t_end = next_beat_end(dae, s.t, s.x, s.p)
+    period = t_end - s.t
+    d_period = period_gradient(dae, s.p, period) @ sens.directions
+    end, total, quadratures = beat_derivatives(solver, sens, s, t_end, experiment)
+    total[:, nx:] += sens.rates(end)[:, None] * d_period[None, :]
+    moving = moving_states(dae)
+    volume = VolumeConstraint(dae, s.p)
+    _, grad = volume(s.x)
+    d_state = np.zeros((nx, sens.k))
+    d_state[moving] = bordered_solve(
+        total[np.ix_(moving, moving)], -total[moving, nx:],
+        -volume.parameter_gradient(s.x) @ sens.directions, grad[moving],
+        np.maximum(np.abs(s.x[moving]), 1.0))
+    d_quadratures = total[nx:, :nx] @ d_state + total[nx:, nx:]
+    return SteadyStateSensitivity(period, d_period, quadratures, d_quadratures, d_state)
 
 
 def shooting_run(model: Model, beats: int = WARMUP_BEATS) -> tuple[Result, dict]:

@@ -1,0 +1,302 @@
+"""Exact sensitivities of the beat indices at periodic steady state.
+
+d(index)/d(parameter) includes the shift of the steady state itself: dx0*/dp from the
+bordered shooting system, then the index's derivative along the beat from CasADi forward
+sensitivities of the IDAS integration (state and parameters, jumps at the located events).
+
+Only indices that are smooth functions of the trajectory are differentiated: means and
+integrals over the beat (quadratures integrated with the beat, so no output grid enters).
+Maxima and minima read from the output grid, ejection fractions, the coronary diastolic
+share and the pump's per-beat figures are left out (see NOT_SMOOTH).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hemofmu.dae import Dae
+from hemofmu.errors import InputError
+from hemofmu.indices import (
+    BEAT_INDICES,
+    ML_S_TO_L_MIN,
+    WINDOW_INDICES,
+    beat_mean,
+    flow_l_min,
+    flow_ml_min,
+    stroke_volume,
+    total_flow_l_min,
+)
+from hemofmu.model import Model
+from hemofmu.simulate import Experiment
+from hemofmu.solve.shooting import (
+    Sensitivities,
+    Shooting,
+    SteadyStateSensitivity,
+    final_parameters,
+    shoot,
+    steady_state_sensitivity,
+)
+
+# statistic -> (factor, exponent): index = factor * integral over the beat / T**exponent
+SMOOTH_STATS = {beat_mean: (1.0, 1), flow_l_min: (ML_S_TO_L_MIN, 1),
+                flow_ml_min: (60.0, 1), stroke_volume: (1.0, 0),
+                total_flow_l_min: (ML_S_TO_L_MIN, 1)}
+NOT_SMOOTH = "maximum, minimum, share or per-pump-beat figure: left out (not smooth in p)"
+TORNADO_INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg")
+NEGLIGIBLE = 1e-6  # |normalised sensitivity| below this is reported as negligible
+
+
+@dataclass(frozen=True)
+class SmoothIndex:
+    """A summary index = factor * (integral of `integrand` over the beat) / T**exponent."""
+
+    key: str
+    integrand: ca.SX
+    factor: float
+    exponent: int
+
+    def value(self, integral: float, period: float) -> float:
+        """The index from its integral over the beat and the period T (s)."""
+        return self.factor * integral / period ** self.exponent
+
+    def gradient(self, integral: float, d_integral: np.ndarray, period: float,
+                 d_period: np.ndarray) -> np.ndarray:
+        """d(index)/dp from the integral, the period and their derivatives."""
+        e = self.exponent
+        return self.factor * (d_integral / period ** e
+                              - e * integral * d_period / period ** (e + 1))
+
+
+def signal_expression(dae: Dae, name: str) -> ca.SX | None:
+    """The expression of an output, state or algebraic by name (None if the model lacks it)."""
+    for kind in ("y", "x", "z"):
+        names = getattr(dae, f"{kind}_names")
+        if name in names:
+            return getattr(dae, kind)[names.index(name)]
+    return None
+
+
+def smooth_indices(dae: Dae) -> dict[str, SmoothIndex]:
+    """Every summary index of this model that is a mean or an integral over the beat."""
+    found = {"heart_rate_bpm": SmoothIndex("heart_rate_bpm", ca.SX(1.0), 60.0, 2)}  # 60 T/T^2
+    tables = [(key, (signal,) if isinstance(signal, str) else signal, stat)
+              for key, (signal, stat) in BEAT_INDICES.items()]
+    tables += [(key, signals, stat) for key, (signals, stat) in WINDOW_INDICES.items()]
+    for key, signals, stat in tables:
+        if stat not in SMOOTH_STATS:
+            continue
+        expressions = [signal_expression(dae, s) for s in signals]
+        if any(e is None or ca.depends_on(e, dae.d) for e in expressions):
+            continue
+        factor, exponent = SMOOTH_STATS[stat]
+        found[key] = SmoothIndex(key, ca.sum1(ca.vertcat(*expressions)), factor, exponent)
+    return found
+
+
+def default_parameters(dae: Dae) -> list[str]:
+    """Every tunable parameter and blood_volume (full names)."""
+    return [n for n, spec in dae.parameter_specs.items()
+            if spec.tunable or n == dae.aliases.get("blood_volume", "blood_volume")]
+
+
+def resolve_parameters(dae: Dae, names: list[str]) -> list[str]:
+    """Full parameter names; an unknown one is an InputError naming it."""
+    resolved = []
+    for name in names:
+        try:
+            resolved.append(dae.p_names[dae.index("p", name)])
+        except KeyError:
+            raise InputError("--parameters", name, "unknown parameter (not in the model)") \
+                from None
+    return resolved
+
+
+def resolve_indices(dae: Dae, names: list[str]) -> list[SmoothIndex]:
+    """The smooth indices named; an unknown or non-smooth one is an InputError naming it."""
+    available = smooth_indices(dae)
+    chosen = []
+    for name in names:
+        if name not in available:
+            known = name in BEAT_INDICES or name in WINDOW_INDICES
+            raise InputError("--indices", name, NOT_SMOOTH if known else
+                             f"unknown index (smooth ones: {', '.join(available)})")
+        chosen.append(available[name])
+    return chosen
+
+
+def steady_model(model: Model) -> Model:
+    """The model with its scenario events folded into the parameters (no events left)."""
+    scenario = dataclasses.replace(model.scenario, events=())
+    return Model(scenario, model.dae, final_parameters(model))
+
+
+@dataclass(frozen=True)
+class SensitivityStudy:
+    """Indices at periodic steady state and their exact parameter sensitivities."""
+
+    scenario: str
+    parameters: list[str]
+    parameter_values: np.ndarray
+    indices: list[str]
+    values: np.ndarray
+    absolute: np.ndarray  # d index / d parameter, indices x parameters, in their units
+    shooting: Shooting
+
+    @property
+    def normalised(self) -> np.ndarray:
+        """p / y * dy/dp (dimensionless; nan where the index is 0)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.absolute * self.parameter_values[None, :] / self.values[:, None]
+
+    def ranked(self, index: str, count: int) -> list[tuple[str, float]]:
+        """The `count` parameters with the largest |normalised| sensitivity of an index."""
+        row = self.normalised[self.indices.index(index)]
+        order = np.argsort(-np.nan_to_num(np.abs(row)))[:count]
+        return [(self.parameters[j], float(row[j])) for j in order]
+
+    def rows(self) -> list[dict[str, str | float]]:
+        """One row per (index, parameter) for sensitivity.csv."""
+        norm = self.normalised
+        return [{"index": key, "parameter": name, "index_value": float(self.values[i]),
+                 "parameter_value": float(self.parameter_values[j]),
+                 "absolute": float(self.absolute[i, j]), "normalised": float(norm[i, j])}
+                for i, key in enumerate(self.indices) for j, name in enumerate(self.parameters)]
+
+    def to_json(self) -> dict:
+        """Everything for sensitivity.json."""
+        norm = self.normalised
+        return {
+            "scenario": self.scenario,
+            "method": "exact: CasADi IDAS forward sensitivities with event jumps, steady-state "
+                      "shift from the bordered shooting system",
+            "left_out": NOT_SMOOTH,
+            "indices": {key: float(v) for key, v in zip(self.indices, self.values, strict=True)},
+            "parameters": {n: float(v) for n, v in zip(self.parameters, self.parameter_values,
+                                                      strict=True)},
+            "absolute": {key: dict(zip(self.parameters, map(float, self.absolute[i]),
+                                       strict=True)) for i, key in enumerate(self.indices)},
+            "normalised": {key: dict(zip(self.parameters, map(float, norm[i]), strict=True))
+                           for i, key in enumerate(self.indices)},
+            "shooting": self.shooting.summary(),
+        }
+
+
+def _directions(dae: Dae, parameters: list[str]) -> np.ndarray:
+    """Unit columns selecting `parameters` in the full parameter vector."""
+    directions = np.zeros((dae.p.numel(), len(parameters)))
+    for j, name in enumerate(parameters):
+        directions[dae.index("p", name), j] = 1.0
+    return directions
+
+
+def _steady(model: Model, directions: np.ndarray, chosen: list[SmoothIndex],
+            experiment: Experiment) -> tuple[Shooting, SteadyStateSensitivity]:
+    found, solver = shoot(model, experiment)
+    sens = Sensitivities(solver, directions, ca.vertcat(*[c.integrand for c in chosen]))
+    return found, steady_state_sensitivity(model, found, solver, sens, experiment)
+
+
+def sensitivity_study(model: Model, parameters: list[str] | None = None,
+                      indices: list[str] | None = None,
+                      experiment: Experiment | None = None) -> SensitivityStudy:
+    """Indices and d(index)/d(parameter) at periodic steady state (reference solver).
+
+    Defaults: every tunable parameter and blood_volume; every smooth index of the model.
+    The scenario's events are applied first (the steady state of the final parameters).
+    """
+    dae, model = model.dae, steady_model(model)
+    names = resolve_parameters(dae, parameters or default_parameters(dae))
+    chosen = resolve_indices(dae, indices or list(smooth_indices(dae)))
+    experiment = experiment or Experiment(duration=math.inf)
+    found, steady = _steady(model, _directions(dae, names), chosen, experiment)
+    values = np.array([c.value(q, steady.period)
+                       for c, q in zip(chosen, steady.quadratures, strict=True)])
+    absolute = np.array([c.gradient(q, dq, steady.period, steady.d_period) for c, q, dq in
+                         zip(chosen, steady.quadratures, steady.d_quadratures, strict=True)])
+    p = model.parameters
+    return SensitivityStudy(model.scenario.name, names,
+                            np.array([p[dae.index("p", n)] for n in names]),
+                            [c.key for c in chosen], values, absolute.reshape(len(chosen), -1),
+                            found)
+
+
+def steady_indices(model: Model, indices: list[str],
+                   experiment: Experiment | None = None) -> np.ndarray:
+    """The smooth indices at periodic steady state (shooting plus one beat of quadratures)."""
+    model = steady_model(model)
+    chosen = resolve_indices(model.dae, indices)
+    experiment = experiment or Experiment(duration=math.inf)
+    _, steady = _steady(model, np.zeros((model.dae.p.numel(), 0)), chosen, experiment)
+    return np.array([c.value(q, steady.period)
+                     for c, q in zip(chosen, steady.quadratures, strict=True)])
+
+
+def central_differences(model: Model, parameter: str, indices: list[str],
+                        relative_step: float = 1e-3) -> np.ndarray:
+    """d(index)/d(parameter) by central differences of the whole pipeline (perturb the
+    parameter, shoot to the new steady state, recompute the indices): validation only."""
+    base = steady_model(model)
+    value = base.value(parameter)
+    step = relative_step * max(abs(value), 1e-12)
+    plus = steady_indices(base.with_values({parameter: value + step}), indices)
+    minus = steady_indices(base.with_values({parameter: value - step}), indices)
+    return (plus - minus) / (2 * step)
+
+
+def write_csv(study: SensitivityStudy, path: Path) -> None:
+    """sensitivity.csv: one row per (index, parameter)."""
+    import csv
+
+    rows = study.rows()
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def plot_heat_map(study: SensitivityStudy, path: Path) -> None:
+    """Normalised sensitivities, parameters x indices, on a symmetric colour scale."""
+    import matplotlib.pyplot as plt
+
+    norm = np.nan_to_num(study.normalised.T)
+    limit = max(float(np.abs(norm).max()), 1e-12)
+    fig, ax = plt.subplots(figsize=(1.0 + 0.55 * len(study.indices),
+                                    1.5 + 0.2 * len(study.parameters)))
+    image = ax.imshow(norm, cmap="RdBu_r", vmin=-limit, vmax=limit, aspect="auto")
+    ax.set_xticks(range(len(study.indices)), study.indices, rotation=60, ha="right",
+                  fontsize=7)
+    ax.set_yticks(range(len(study.parameters)), study.parameters, fontsize=6)
+    fig.colorbar(image, ax=ax, label="p/y dy/dp")
+    ax.set_title(f"{study.scenario}: normalised sensitivities at periodic steady state",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_tornado(study: SensitivityStudy, path: Path, count: int = 12) -> None:
+    """The largest normalised sensitivities of cardiac output, mean aortic and mean LA
+    pressure (those of them the study holds), one panel each."""
+    import matplotlib.pyplot as plt
+
+    keys = [k for k in TORNADO_INDICES if k in study.indices] or study.indices[:1]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 0.35 * count + 1.2))
+    for ax, key in zip(np.atleast_1d(axes), keys, strict=True):
+        ranked = study.ranked(key, count)[::-1]
+        values = [v for _, v in ranked]
+        ax.barh(range(len(ranked)), values, color=["tab:red" if v > 0 else "tab:blue"
+                                                   for v in values])
+        ax.set_yticks(range(len(ranked)), [n for n, _ in ranked], fontsize=7)
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_title(key, fontsize=9)
+        ax.set_xlabel("p/y dy/dp")
+    fig.suptitle(f"{study.scenario}: largest normalised sensitivities", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
