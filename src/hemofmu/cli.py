@@ -115,6 +115,30 @@ def cmd_jacobian(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    """Exact index sensitivities at periodic steady state; json, csv, heat map, tornado."""
+    from hemofmu.model import load_model
+    from hemofmu.outputs import json_writer, write_outputs
+    from hemofmu.studies.sensitivity import (
+        plot_heat_map,
+        plot_tornado,
+        sensitivity_study,
+        write_csv,
+    )
+
+    study = sensitivity_study(load_model(args.scenario), args.parameters, args.indices)
+    out = Path(args.out)
+    write_outputs(out, {"sensitivity.json": json_writer(study.to_json()),
+                        "sensitivity.csv": lambda p: write_csv(study, p),
+                        "heat_map.png": lambda p: plot_heat_map(study, p),
+                        "tornado.png": lambda p: plot_tornado(study, p)})
+    key = "cardiac_output_l_min" if "cardiac_output_l_min" in study.indices else study.indices[0]
+    top = ", ".join(f"{name} {value:+.3f}" for name, value in study.ranked(key, 3))
+    print(f"{len(study.indices)} indices x {len(study.parameters)} parameters; {key}: {top}; "
+          f"wrote {out}")
+    return 0
+
+
 def cmd_cache(args: argparse.Namespace) -> int:
     """Show the kernel cache (folder, kernels, size), or empty it with --clear."""
     from hemofmu.codegen.cache import cache_folder, cached_kernels, clear_cache
@@ -194,6 +218,15 @@ def parser() -> argparse.ArgumentParser:
     jac.add_argument("--out", required=True)
     jac.add_argument("--solver", default="kernel", choices=("kernel", "reference"))
     jac.set_defaults(func=cmd_jacobian)
+    sens = sub.add_parser("sensitivity", help="exact d(index)/d(parameter) at periodic "
+                          "steady state (shooting, CasADi forward sensitivities)")
+    sens.add_argument("scenario")
+    sens.add_argument("--parameters", nargs="+", metavar="NAME",
+                      help="default: every tunable parameter and blood_volume")
+    sens.add_argument("--indices", nargs="+", metavar="KEY",
+                      help="default: every smooth summary index (means, integrals)")
+    sens.add_argument("--out", required=True)
+    sens.set_defaults(func=cmd_sensitivity)
     cache = sub.add_parser("cache", help="show the compiled-kernel cache; --clear empties it")
     cache.add_argument("--clear", action="store_true")
     cache.set_defaults(func=cmd_cache)

@@ -91,8 +91,9 @@ class Sensitivities:
         self.directions = np.zeros((n_p, 0)) if directions is None else np.asarray(directions)
         integrands = ca.SX(0, 1) if integrands is None else integrands
         self.nx, self.nq, self.k = nx, integrands.numel(), self.directions.shape[1]
-        x0, zg, pp = ca.MX.sym("x0", nx), ca.MX.sym("z", nz), ca.MX.sym("pp", npar + 2)
-        dp = ca.MX.sym("dp", self.k)
+        seeds = ca.MX.sym("x0_dp", nx + self.k)  # one symbol: one forward pass over both
+        x0, dp = seeds[:nx], seeds[nx:]
+        zg, pp = ca.MX.sym("z", nz), ca.MX.sym("pp", npar + 2)
         full = ca.vertcat(pp[:n_p] + ca.mtimes(ca.DM(self.directions), dp), pp[n_p:])
         p, u, m, t0 = full[:n_p], full[n_p:n_p + nu], full[n_p + nu:npar], full[npar]
         z0 = solver.solve_z(zg, ca.vertcat(t0, x0, u, p, m))
@@ -106,8 +107,11 @@ class Sensitivities:
             "calc_ic": False, "step0": SENSITIVITY_STEP0,
             "disable_internal_warnings": True})(x0=x0, z0=z0, p=full)
         w = ca.vertcat(out["xf"], out["qf"]) if self.nq else out["xf"]
-        self.segment_map = ca.Function("segment", [x0, zg, pp, dp],
-                                       [ca.jacobian(w, x0), ca.jacobian(w, dp), out["qf"]])
+        # forward mode forced: with many parameters CasADi would pick IDAS's adjoint, which
+        # fails on these segments
+        jac = ca.jtimes(w, seeds, ca.MX.eye(nx + self.k))
+        self.segment_map = ca.Function("segment", [seeds, zg, pp],
+                                       [jac[:, :nx], jac[:, nx:], out["qf"]])
         self.jump_map = _jump_terms(dae, integrands)
 
     def start(self) -> np.ndarray:
@@ -124,7 +128,8 @@ class Sensitivities:
         try:
             with c_stderr_silenced():
                 jx, jp, q = (np.asarray(v) for v in self.segment_map(
-                    s.x, s.z, np.concatenate([s.p, s.u, s.m, [s.t, h]]), np.zeros(self.k)))
+                    np.concatenate([s.x, np.zeros(self.k)]), s.z,
+                    np.concatenate([s.p, s.u, s.m, [s.t, h]])))
         except RuntimeError as exc:
             if h < 1e-6:
                 raise SimulationError(f"IDAS sensitivities failed on [{s.t:.6f}, "
@@ -280,8 +285,10 @@ def floquet_multipliers(monodromy: np.ndarray) -> np.ndarray:
 
 
 def shoot(model: Model, experiment: Experiment | None = None,
-          warmup_beats: int = WARMUP_BEATS) -> tuple[Shooting, ReferenceSolver]:
-    """Newton shooting to periodic steady state from the state after `warmup_beats` beats.
+          warmup_beats: int = WARMUP_BEATS,
+          start: State | None = None) -> tuple[Shooting, ReferenceSolver]:
+    """Newton shooting to periodic steady state from the state after `warmup_beats` beats
+    (or from the beat-start state `start`, e.g. the steady state of nearby parameters).
 
     The scenario's events are applied from the start (the steady state is that of the final
     parameters). Raises SimulationError when Newton does not converge in MAX_ITERATIONS.
@@ -293,9 +300,13 @@ def shoot(model: Model, experiment: Experiment | None = None,
                               "heart-pump period of 1 beat")
     solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)
     sens = Sensitivities(solver)
-    stepper, _ = simulate_beats(model, solver, start_state(model, solver, p), warmup_beats,
-                                experiment)
-    s, moving, volume = stepper.s, moving_states(dae), VolumeConstraint(dae, p)
+    if start is None:
+        s = simulate_beats(model, solver, start_state(model, solver, p), warmup_beats,
+                           experiment)[0].s
+    else:
+        m, z = solver.consistent_modes(start.t, start.x, start.z, start.u, p, start.m)
+        s = State(start.t, start.x, z, start.u, p, m, start.d)
+    moving, volume = moving_states(dae), VolumeConstraint(dae, p)
     residuals: list[float] = []
     for iteration in range(MAX_ITERATIONS + 1):
         end, total = beat_map(solver, sens, s, next_beat_end(dae, s.t, s.x, s.p), experiment)

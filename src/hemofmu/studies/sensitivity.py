@@ -33,7 +33,7 @@ from hemofmu.indices import (
     total_flow_l_min,
 )
 from hemofmu.model import Model
-from hemofmu.simulate import Experiment
+from hemofmu.simulate import Experiment, State
 from hemofmu.solve.shooting import (
     Sensitivities,
     Shooting,
@@ -187,17 +187,25 @@ class SensitivityStudy:
         }
 
 
-def _directions(dae: Dae, parameters: list[str]) -> np.ndarray:
-    """Unit columns selecting `parameters` in the full parameter vector."""
+def _directions(dae: Dae, p: np.ndarray, parameters: list[str]) -> np.ndarray:
+    """Columns selecting `parameters` in the full parameter vector, each scaled by the
+    parameter's magnitude (relative changes keep IDAS's sensitivity error test balanced)."""
     directions = np.zeros((dae.p.numel(), len(parameters)))
     for j, name in enumerate(parameters):
-        directions[dae.index("p", name), j] = 1.0
+        k = dae.index("p", name)
+        directions[k, j] = parameter_scale(p[k])
     return directions
 
 
+def parameter_scale(value: float) -> float:
+    """The size of a parameter's unit change in the sensitivity directions: |p| (1 for 0)."""
+    return abs(value) if value != 0.0 else 1.0
+
+
 def _steady(model: Model, directions: np.ndarray, chosen: list[SmoothIndex],
-            experiment: Experiment) -> tuple[Shooting, SteadyStateSensitivity]:
-    found, solver = shoot(model, experiment)
+            experiment: Experiment, start: State | None = None
+            ) -> tuple[Shooting, SteadyStateSensitivity]:
+    found, solver = shoot(model, experiment, start=start)
     sens = Sensitivities(solver, directions, ca.vertcat(*[c.integrand for c in chosen]))
     return found, steady_state_sensitivity(model, found, solver, sens, experiment)
 
@@ -214,38 +222,42 @@ def sensitivity_study(model: Model, parameters: list[str] | None = None,
     names = resolve_parameters(dae, parameters or default_parameters(dae))
     chosen = resolve_indices(dae, indices or list(smooth_indices(dae)))
     experiment = experiment or Experiment(duration=math.inf)
-    found, steady = _steady(model, _directions(dae, names), chosen, experiment)
+    p = model.parameters
+    scales = np.array([parameter_scale(p[dae.index("p", n)]) for n in names])
+    found, steady = _steady(model, _directions(dae, p, names), chosen, experiment)
     values = np.array([c.value(q, steady.period)
                        for c, q in zip(chosen, steady.quadratures, strict=True)])
-    absolute = np.array([c.gradient(q, dq, steady.period, steady.d_period) for c, q, dq in
-                         zip(chosen, steady.quadratures, steady.d_quadratures, strict=True)])
-    p = model.parameters
+    scaled = np.array([c.gradient(q, dq, steady.period, steady.d_period) for c, q, dq in
+                       zip(chosen, steady.quadratures, steady.d_quadratures, strict=True)])
+    absolute = scaled.reshape(len(chosen), -1) / scales[None, :]
     return SensitivityStudy(model.scenario.name, names,
                             np.array([p[dae.index("p", n)] for n in names]),
-                            [c.key for c in chosen], values, absolute.reshape(len(chosen), -1),
+                            [c.key for c in chosen], values, absolute,
                             found)
 
 
-def steady_indices(model: Model, indices: list[str],
+def steady_indices(model: Model, indices: list[str], start: State | None = None,
                    experiment: Experiment | None = None) -> np.ndarray:
-    """The smooth indices at periodic steady state (shooting plus one beat of quadratures)."""
+    """The smooth indices at periodic steady state (shooting, from `start` if given, plus
+    one beat of quadratures)."""
     model = steady_model(model)
     chosen = resolve_indices(model.dae, indices)
     experiment = experiment or Experiment(duration=math.inf)
-    _, steady = _steady(model, np.zeros((model.dae.p.numel(), 0)), chosen, experiment)
+    _, steady = _steady(model, np.zeros((model.dae.p.numel(), 0)), chosen, experiment, start)
     return np.array([c.value(q, steady.period)
                      for c, q in zip(chosen, steady.quadratures, strict=True)])
 
 
 def central_differences(model: Model, parameter: str, indices: list[str],
-                        relative_step: float = 1e-3) -> np.ndarray:
+                        relative_step: float = 1e-3, start: State | None = None) -> np.ndarray:
     """d(index)/d(parameter) by central differences of the whole pipeline (perturb the
-    parameter, shoot to the new steady state, recompute the indices): validation only."""
+    parameter, shoot to the new steady state - from `start` if given -, recompute the
+    indices): validation only."""
     base = steady_model(model)
     value = base.value(parameter)
-    step = relative_step * max(abs(value), 1e-12)
-    plus = steady_indices(base.with_values({parameter: value + step}), indices)
-    minus = steady_indices(base.with_values({parameter: value - step}), indices)
+    step = relative_step * parameter_scale(value)
+    plus = steady_indices(base.with_values({parameter: value + step}), indices, start)
+    minus = steady_indices(base.with_values({parameter: value - step}), indices, start)
     return (plus - minus) / (2 * step)
 
 
@@ -263,16 +275,18 @@ def write_csv(study: SensitivityStudy, path: Path) -> None:
 def plot_heat_map(study: SensitivityStudy, path: Path) -> None:
     """Normalised sensitivities, parameters x indices, on a symmetric colour scale."""
     import matplotlib.pyplot as plt
+    from matplotlib.colors import SymLogNorm
 
     norm = np.nan_to_num(study.normalised.T)
     limit = max(float(np.abs(norm).max()), 1e-12)
     fig, ax = plt.subplots(figsize=(1.0 + 0.55 * len(study.indices),
                                     1.5 + 0.2 * len(study.parameters)))
-    image = ax.imshow(norm, cmap="RdBu_r", vmin=-limit, vmax=limit, aspect="auto")
+    image = ax.imshow(norm, cmap="RdBu_r", aspect="auto",
+                      norm=SymLogNorm(1e-2, vmin=-limit, vmax=limit))
     ax.set_xticks(range(len(study.indices)), study.indices, rotation=60, ha="right",
                   fontsize=7)
     ax.set_yticks(range(len(study.parameters)), study.parameters, fontsize=6)
-    fig.colorbar(image, ax=ax, label="p/y dy/dp")
+    fig.colorbar(image, ax=ax, label="p/y dy/dp (linear within +-0.01)")
     ax.set_title(f"{study.scenario}: normalised sensitivities at periodic steady state",
                  fontsize=9)
     fig.tight_layout()
