@@ -17,14 +17,15 @@ CHECKED_PARAMETERS = ["Emax_lv", "LH.ventricle.V0", "blood_volume", "pacemaker.H
                       "SAC.extrasplanchnic_resistance.R", "RH.ventricle.kE", "CC.R_ex"]
 CHECKED_INDICES = ["cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg", "ra_mean_mmhg",
                    "pa_mean_mmhg", "stroke_volume_ml", "coronary_flow_ml_min",
-                   "coronary_venous_mean_mmhg"]
+                   "coronary_venous_mean_mmhg", "lv_edv_ml", "lv_esv_ml", "lv_ejection_fraction",
+                   "rv_ejection_fraction"]
 TOLERANCE = 0.02  # relative, where the sensitivity is not negligible
 NEGLIGIBLE = 1e-3  # |p/y dy/dp| below this: a 1 % change in p moves y by < 0.001 %
 
 
 @pytest.mark.parametrize(("option", "name"), [("--parameters", "no_such_parameter"),
                                               ("--indices", "no_such_index"),
-                                              ("--indices", "lv_edv_ml")])
+                                              ("--indices", "aortic_systolic_mmhg")])
 def test_unknown_names_exit_2_naming_them(option: str, name: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     """An unknown parameter, an unknown or a non-smooth index: one message, exit 2, no output."""

@@ -139,6 +139,26 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Fit parameters to measured indices; write calibration.json and a scenario file."""
+    from hemofmu.model import load_model
+    from hemofmu.outputs import json_writer, write_outputs
+    from hemofmu.studies.calibrate import Z95, calibrate, load_targets, scenario_text
+
+    model = load_model(args.scenario)
+    path = Path(args.targets)
+    fit = calibrate(model, load_targets(path, model.dae), path)
+    out = Path(args.out)
+    write_outputs(out, {"calibration.json": json_writer(fit.to_json()),
+                        "calibrated.toml": lambda p: p.write_text(scenario_text(fit, path))})
+    for j, name in enumerate(fit.parameters):
+        print(f"{name:<34} {fit.start[j]:>11.5g} -> {fit.estimate[j]:>11.5g} "
+              f"+- {Z95 * fit.sd[j]:.3g} (95 %)")
+    print(f"chi2 {fit.cost:.3g} over {len(fit.targets.keys)} targets, {fit.iterations} "
+          f"iterations; wrote {out}/calibration.json, calibrated.toml")
+    return 0
+
+
 def cmd_cache(args: argparse.Namespace) -> int:
     """Show the kernel cache (folder, kernels, size), or empty it with --clear."""
     from hemofmu.codegen.cache import cache_folder, cached_kernels, clear_cache
@@ -227,6 +247,13 @@ def parser() -> argparse.ArgumentParser:
                       help="default: every smooth summary index (means, integrals)")
     sens.add_argument("--out", required=True)
     sens.set_defaults(func=cmd_sensitivity)
+    cal = sub.add_parser("calibrate", help="fit parameters to measured indices (exact "
+                         "sensitivities, Fisher-information intervals)")
+    cal.add_argument("scenario", help="the starting scenario")
+    cal.add_argument("--targets", required=True, help="TOML: [targets] index = {value, unit, "
+                     "sigma}; optional [estimate] parameters or candidates")
+    cal.add_argument("--out", required=True)
+    cal.set_defaults(func=cmd_calibrate)
     cache = sub.add_parser("cache", help="show the compiled-kernel cache; --clear empties it")
     cache.add_argument("--clear", action="store_true")
     cache.set_defaults(func=cmd_cache)

@@ -38,7 +38,7 @@ from hemofmu.simulate import (
     to_result,
 )
 
-RESIDUAL_TOLERANCE = 1e-8  # max |Phi(x) - x| / max(|x|, 1) at convergence
+RESIDUAL_TOLERANCE = 1e-8  # max |Phi(x) - x| / max(|x|, 1) (and volume gap / blood volume)
 MAX_ITERATIONS = 8
 WARMUP_BEATS = 5
 SENSITIVITY_STEP0 = 1e-9  # first IDAS step (scaled time): 1e-6 fails the sensitivities'
@@ -150,9 +150,11 @@ class Sensitivities:
         f, q = self.jump_map(s.t, s.x, z, s.u, s.p, s.m)[:2]
         return np.concatenate([np.asarray(f).ravel(), np.asarray(q).ravel()])
 
-    def jump(self, before: State, after: State, total: np.ndarray) -> np.ndarray:
-        """The derivative matrix just after an event from the one just before: the guard that
-        crossed fixes d(tau)/d[x0; dp], the rates jump."""
+    def jump(self, before: State, after: State,
+             total: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The derivative matrix just after an event from the one just before, and the total
+        derivative of the state at the (moving) event time: the guard that crossed fixes
+        d(tau)/d[x0; dp], the rates jump."""
         z = self.solver.consistent_z(before.t, before.x, before.z, before.u, before.p, before.m)
         signed = self.solver.signed_guards(before.t, before.x, z, before.u, before.p, before.m)
         i = int(np.argmin(signed))
@@ -164,7 +166,18 @@ class Sensitivities:
         explicit = np.concatenate([np.zeros(self.nx), g_p[i] @ self.directions])
         dtau = -(g_x[i] @ total[:self.nx] + explicit) / rate
         change = np.concatenate([f_minus[:, 0] - f_plus[:, 0], q_minus[:, 0] - q_plus[:, 0]])
-        return total + change[:, None] @ dtau[None, :]
+        return total + change[:, None] @ dtau[None, :], \
+            total[:self.nx] + f_minus[:, 0][:, None] @ dtau[None, :]
+
+
+@dataclass(frozen=True)
+class EventDerivative:
+    """A located mode switch in a beat: the state just before, the modes after and the
+    total derivative of the state at the event time d x(tau)/d[x0; dp]."""
+
+    before: State
+    modes_after: np.ndarray
+    total: np.ndarray
 
 
 def _jump_terms(dae: Dae, integrands: ca.SX) -> ca.Function:
@@ -179,10 +192,12 @@ def _jump_terms(dae: Dae, integrands: ca.SX) -> ca.Function:
 
 
 def beat_derivatives(solver: ReferenceSolver, sens: Sensitivities, s: State, t_end: float,
-                     experiment: Experiment, total: np.ndarray | None = None
+                     experiment: Experiment, total: np.ndarray | None = None,
+                     events: list[EventDerivative] | None = None
                      ) -> tuple[State, np.ndarray, np.ndarray]:
     """From s to t_end: the hybrid state there, the derivative matrix (continuing `total`,
-    default the identity at s) and the quadratures of the integrands over [s.t, t_end]."""
+    default the identity at s) and the quadratures of the integrands over [s.t, t_end];
+    each mode switch on the way is appended to `events` if given."""
     total = sens.start() if total is None else total
     quadratures = np.zeros(sens.nq)
     while True:
@@ -194,7 +209,9 @@ def beat_derivatives(solver: ReferenceSolver, sens: Sensitivities, s: State, t_e
             return end, total, quadratures
         after = settled(solver, end, end.p)
         if np.any(after.m != end.m):
-            total = sens.jump(end, after, total)
+            total, at_event = sens.jump(end, after, total)
+            if events is not None:
+                events.append(EventDerivative(end, after.m, at_event))
         s = after
 
 
@@ -248,6 +265,7 @@ class VolumeConstraint:
         f = ca.Function("volume", [dae.x, dae.p], [gap, ca.jacobian(gap, dae.x),
                                                    ca.jacobian(gap, dae.p)])
         self.function, self.p = f, p
+        self.target = float(p[dae.index("p", "blood_volume")])  # ml
 
     def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """V(x) - blood_volume (ml) and dV/dx."""
@@ -310,14 +328,17 @@ def shoot(model: Model, experiment: Experiment | None = None,
     residuals: list[float] = []
     for iteration in range(MAX_ITERATIONS + 1):
         end, total = beat_map(solver, sens, s, next_beat_end(dae, s.t, s.x, s.p), experiment)
-        residuals.append(scaled_residual(s.x[moving], end.x[moving]))
+        x = s.x.copy()
+        gap, grad = volume(x)
+        # the volume gap counts too: a periodic start (steady state of other parameters)
+        # may hold the wrong blood volume
+        residuals.append(max(scaled_residual(s.x[moving], end.x[moving]),
+                             abs(gap) / max(volume.target, 1.0)))
         monodromy = total[np.ix_(moving, moving)]
         if residuals[-1] <= RESIDUAL_TOLERANCE:
             return Shooting(s, monodromy, residuals, floquet_multipliers(monodromy)), solver
         if iteration == MAX_ITERATIONS:
             break
-        x = s.x.copy()
-        gap, grad = volume(x)
         x[moving] += newton_step(monodromy, (end.x - s.x)[moving], gap, grad[moving],
                                  np.maximum(np.abs(x[moving]), 1.0))
         m, z = solver.consistent_modes(s.t, x, s.z, s.u, s.p, s.m)
@@ -335,6 +356,7 @@ class SteadyStateSensitivity:
     quadratures: np.ndarray  # integrals of the integrands over the beat (nq)
     d_quadratures: np.ndarray  # their total derivatives (nq x k), steady-state shift included
     d_state: np.ndarray  # d x0*/dp (nx x k); rows of the held states are 0
+    events: list[tuple[EventDerivative, np.ndarray]]  # each switch, its total dx(tau)/dp
 
 
 def period_gradient(dae: Dae, p: np.ndarray, period: float) -> np.ndarray:
@@ -354,7 +376,9 @@ def steady_state_sensitivity(model: Model, found: Shooting, solver: ReferenceSol
     t_end = next_beat_end(dae, s.t, s.x, s.p)
     period = t_end - s.t
     d_period = period_gradient(dae, s.p, period) @ sens.directions
-    end, total, quadratures = beat_derivatives(solver, sens, s, t_end, experiment)
+    events: list[EventDerivative] = []
+    end, total, quadratures = beat_derivatives(solver, sens, s, t_end, experiment,
+                                               events=events)
     total[:, nx:] += sens.rates(end)[:, None] * d_period[None, :]
     moving = moving_states(dae)
     volume = VolumeConstraint(dae, s.p)
@@ -365,7 +389,9 @@ def steady_state_sensitivity(model: Model, found: Shooting, solver: ReferenceSol
         -volume.parameter_gradient(s.x) @ sens.directions, grad[moving],
         np.maximum(np.abs(s.x[moving]), 1.0))
     d_quadratures = total[nx:, :nx] @ d_state + total[nx:, nx:]
-    return SteadyStateSensitivity(period, d_period, quadratures, d_quadratures, d_state)
+    shifted = [(e, e.total[:, :nx] @ d_state + e.total[:, nx:]) for e in events]
+    return SteadyStateSensitivity(period, d_period, quadratures, d_quadratures, d_state,
+                                  shifted)
 
 
 def shooting_run(model: Model, beats: int = WARMUP_BEATS) -> tuple[Result, dict]:

@@ -5,9 +5,12 @@ bordered shooting system, then the index's derivative along the beat from CasADi
 sensitivities of the IDAS integration (state and parameters, jumps at the located events).
 
 Only indices that are smooth functions of the trajectory are differentiated: means and
-integrals over the beat (quadratures integrated with the beat, so no output grid enters).
-Maxima and minima read from the output grid, ejection fractions, the coronary diastolic
-share and the pump's per-beat figures are left out (see NOT_SMOOTH).
+integrals over the beat (quadratures integrated with the beat, so no output grid enters),
+and the ventricular end-diastolic and end-systolic volumes and ejection fractions, taken
+at the located valve closures (mitral/tricuspid: end of filling, aortic/pulmonary: end of
+ejection; the volume's rate is 0 there, so these are the beat's extrema). Other maxima and
+minima read from the output grid (systolic, diastolic and peak pressures), the coronary
+diastolic share and the pump's per-beat figures are left out (see NOT_SMOOTH).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from hemofmu.indices import (
     total_flow_l_min,
 )
 from hemofmu.model import Model
-from hemofmu.simulate import Experiment, State
+from hemofmu.simulate import Experiment, SimulationError, State
 from hemofmu.solve.shooting import (
     Sensitivities,
     Shooting,
@@ -47,7 +50,15 @@ from hemofmu.solve.shooting import (
 SMOOTH_STATS = {beat_mean: (1.0, 1), flow_l_min: (ML_S_TO_L_MIN, 1),
                 flow_ml_min: (60.0, 1), stroke_volume: (1.0, 0),
                 total_flow_l_min: (ML_S_TO_L_MIN, 1)}
-NOT_SMOOTH = "maximum, minimum, share or per-pump-beat figure: left out (not smooth in p)"
+NOT_SMOOTH = ("maximum or minimum read from the output grid, share or per-pump-beat figure: "
+              "left out (not smooth in p)")
+# key -> (volume signal, valve closing at end-diastole, valve closing at end-systole)
+VALVE_EVENT_INDICES = {
+    "lv_edv_ml": ("V_lv", "LH.mitral_valve.open", None),
+    "lv_esv_ml": ("V_lv", None, "LH.aortic_valve.open"),
+    "lv_ejection_fraction": ("V_lv", "LH.mitral_valve.open", "LH.aortic_valve.open"),
+    "rv_ejection_fraction": ("V_rv", "RH.tricuspid_valve.open", "RH.pulmonary_valve.open"),
+}
 TORNADO_INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg")
 NEGLIGIBLE = 1e-6  # |normalised sensitivity| below this is reported as negligible
 
@@ -71,6 +82,61 @@ class SmoothIndex:
         e = self.exponent
         return self.factor * (d_integral / period ** e
                               - e * integral * d_period / period ** (e + 1))
+
+
+@dataclass(frozen=True)
+class ValveEventIndex:
+    """A volume at the located closure of a valve (EDV, ESV), or (EDV - ESV) / EDV."""
+
+    key: str
+    volume: ca.Function  # (x, p) -> (V, dV/dx, dV/dp)
+    filling: int | None  # mode index of the valve closing at end-diastole
+    ejecting: int | None  # mode index of the valve closing at end-systole
+
+    def at_closure(self, steady: SteadyStateSensitivity, mode: int, largest: bool,
+                   directions: np.ndarray) -> tuple[float, np.ndarray]:
+        """The volume at the closure of valve `mode` (the largest or smallest if it closes
+        more than once) and its total derivative."""
+        found = []
+        for event, d_state in steady.events:
+            if event.before.m[mode] == 1.0 and event.modes_after[mode] == 0.0:
+                v, v_x, v_p = (np.asarray(a) for a in self.volume(event.before.x,
+                                                                  event.before.p))
+                found.append((float(v.item()), (v_x @ d_state + v_p @ directions).ravel()))
+        if not found:
+            raise SimulationError(f"{self.key}: the valve never closes in the steady beat")
+        return (max if largest else min)(found, key=lambda f: f[0])
+
+    def evaluate(self, steady: SteadyStateSensitivity,
+                 directions: np.ndarray) -> tuple[float, np.ndarray]:
+        """The index and its derivative along `directions`."""
+        if self.ejecting is None:
+            return self.at_closure(steady, self.filling, True, directions)
+        end_systolic, d_end_systolic = self.at_closure(steady, self.ejecting, False,
+                                                       directions)
+        if self.filling is None:
+            return end_systolic, d_end_systolic
+        end_diastolic, d_end_diastolic = self.at_closure(steady, self.filling, True,
+                                                         directions)
+        return 1.0 - end_systolic / end_diastolic, \
+            (end_systolic * d_end_diastolic - end_diastolic * d_end_systolic) / end_diastolic**2
+
+
+def valve_event_indices(dae: Dae) -> dict[str, ValveEventIndex]:
+    """The EDV/ESV/EF indices the model has (volume a function of x and p only)."""
+    found = {}
+    for key, (signal, filling, ejecting) in VALVE_EVENT_INDICES.items():
+        volume = signal_expression(dae, signal)
+        valves = [v for v in (filling, ejecting) if v is not None]
+        if volume is None or any(v not in dae.m_names for v in valves) or \
+                ca.depends_on(volume, ca.vertcat(dae.z, dae.m, dae.d, dae.t)):
+            continue
+        function = ca.Function(key, [dae.x, dae.p], [volume, ca.jacobian(volume, dae.x),
+                                                     ca.jacobian(volume, dae.p)])
+        found[key] = ValveEventIndex(key, function,
+                                     dae.m_names.index(filling) if filling else None,
+                                     dae.m_names.index(ejecting) if ejecting else None)
+    return found
 
 
 def signal_expression(dae: Dae, name: str) -> ca.SX | None:
@@ -117,9 +183,17 @@ def resolve_parameters(dae: Dae, names: list[str]) -> list[str]:
     return resolved
 
 
-def resolve_indices(dae: Dae, names: list[str]) -> list[SmoothIndex]:
+Index = SmoothIndex | ValveEventIndex
+
+
+def available_indices(dae: Dae) -> dict[str, Index]:
+    """Every index of this model whose sensitivity is computed."""
+    return {**smooth_indices(dae), **valve_event_indices(dae)}
+
+
+def resolve_indices(dae: Dae, names: list[str]) -> list[Index]:
     """The smooth indices named; an unknown or non-smooth one is an InputError naming it."""
-    available = smooth_indices(dae)
+    available = available_indices(dae)
     chosen = []
     for name in names:
         if name not in available:
@@ -202,34 +276,49 @@ def parameter_scale(value: float) -> float:
     return abs(value) if value != 0.0 else 1.0
 
 
-def _steady(model: Model, directions: np.ndarray, chosen: list[SmoothIndex],
+def _steady(model: Model, directions: np.ndarray, chosen: list[Index],
             experiment: Experiment, start: State | None = None
-            ) -> tuple[Shooting, SteadyStateSensitivity]:
+            ) -> tuple[Shooting, np.ndarray, np.ndarray]:
+    """Shoot, then one beat with sensitivities: the shooting, the indices and their
+    derivatives along `directions` (indices x directions)."""
     found, solver = shoot(model, experiment, start=start)
-    sens = Sensitivities(solver, directions, ca.vertcat(*[c.integrand for c in chosen]))
-    return found, steady_state_sensitivity(model, found, solver, sens, experiment)
+    smooth = [c for c in chosen if isinstance(c, SmoothIndex)]
+    sens = Sensitivities(solver, directions, ca.vertcat(*[c.integrand for c in smooth]))
+    steady = steady_state_sensitivity(model, found, solver, sens, experiment)
+    position = {c.key: i for i, c in enumerate(smooth)}
+    values, gradients = [], []
+    for c in chosen:
+        if isinstance(c, SmoothIndex):
+            i = position[c.key]
+            q, dq = steady.quadratures[i], steady.d_quadratures[i]
+            values.append(c.value(q, steady.period))
+            gradients.append(c.gradient(q, dq, steady.period, steady.d_period))
+        else:
+            value, gradient = c.evaluate(steady, directions)
+            values.append(value)
+            gradients.append(gradient)
+    return found, np.array(values), np.array(gradients).reshape(len(chosen), -1)
 
 
 def sensitivity_study(model: Model, parameters: list[str] | None = None,
                       indices: list[str] | None = None,
-                      experiment: Experiment | None = None) -> SensitivityStudy:
-    """Indices and d(index)/d(parameter) at periodic steady state (reference solver).
+                      experiment: Experiment | None = None,
+                      start: State | None = None) -> SensitivityStudy:
+    """Indices and d(index)/d(parameter) at periodic steady state (reference solver),
+    shooting from `start` if given (else from a few simulated beats).
 
     Defaults: every tunable parameter and blood_volume; every smooth index of the model.
     The scenario's events are applied first (the steady state of the final parameters).
     """
     dae, model = model.dae, steady_model(model)
     names = resolve_parameters(dae, parameters or default_parameters(dae))
-    chosen = resolve_indices(dae, indices or list(smooth_indices(dae)))
+    chosen = resolve_indices(dae, indices or list(available_indices(dae)))
     experiment = experiment or Experiment(duration=math.inf)
     p = model.parameters
     scales = np.array([parameter_scale(p[dae.index("p", n)]) for n in names])
-    found, steady = _steady(model, _directions(dae, p, names), chosen, experiment)
-    values = np.array([c.value(q, steady.period)
-                       for c, q in zip(chosen, steady.quadratures, strict=True)])
-    scaled = np.array([c.gradient(q, dq, steady.period, steady.d_period) for c, q, dq in
-                       zip(chosen, steady.quadratures, steady.d_quadratures, strict=True)])
-    absolute = scaled.reshape(len(chosen), -1) / scales[None, :]
+    found, values, scaled = _steady(model, _directions(dae, p, names), chosen, experiment,
+                                    start)
+    absolute = scaled / scales[None, :]
     return SensitivityStudy(model.scenario.name, names,
                             np.array([p[dae.index("p", n)] for n in names]),
                             [c.key for c in chosen], values, absolute,
@@ -243,9 +332,7 @@ def steady_indices(model: Model, indices: list[str], start: State | None = None,
     model = steady_model(model)
     chosen = resolve_indices(model.dae, indices)
     experiment = experiment or Experiment(duration=math.inf)
-    _, steady = _steady(model, np.zeros((model.dae.p.numel(), 0)), chosen, experiment, start)
-    return np.array([c.value(q, steady.period)
-                     for c, q in zip(chosen, steady.quadratures, strict=True)])
+    return _steady(model, np.zeros((model.dae.p.numel(), 0)), chosen, experiment, start)[1]
 
 
 def central_differences(model: Model, parameter: str, indices: list[str],
