@@ -6,10 +6,18 @@ from pathlib import Path
 
 from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
 from hemofmu.fig5 import fig5
+from hemofmu.model import load_model
 from hemofmu.outputs import write_outputs
 from hemofmu.plots import plot_fig2, plot_pump, plot_pv_loops
 from hemofmu.runner import Run, run_scenario, write_run
 from hemofmu.scenarios import scenario_names
+from hemofmu.studies.sensitivity import (
+    floquet_text,
+    plot_heat_map,
+    plot_tornado,
+    sensitivity_study,
+    top_table,
+)
 from hemofmu.vad_fit import fit_and_validate, plot_fit
 
 REPORT_KEYS = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic_mmhg",
@@ -61,6 +69,7 @@ def build_report(out: Path) -> Path:
     fig5_table = fig5(runs["normal"].result, out)
     fit = fit_and_validate()
     control = pump_control_study()
+    sensitivity = sensitivity_study(load_model("normal"))
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the compiled kernel of its netlist (the FMU's Radau "
@@ -98,6 +107,15 @@ def build_report(out: Path) -> Path:
         "1 /min), each trial 25 s from one warm state and judged on its last 10 beats.", "",
         control_markdown(control), "",
         "![Pump controller](pump_control.png)", "",
+        "## Sensitivities of `normal` at periodic steady state", "",
+        "Exact d(index)/d(parameter) for every tunable parameter and blood_volume (`hemofmu "
+        "sensitivity normal`): periodic steady state by Newton shooting on the reference "
+        "solver, the steady state's own shift from the bordered shooting system, CasADi IDAS "
+        "forward sensitivities with the jumps at the located valve events. Normalised "
+        "p/y dy/dp; grid maxima and minima (systolic, diastolic pressures) are left out.", "",
+        floquet_text(sensitivity), "", top_table(sensitivity), "",
+        "![Sensitivity heat map](sensitivity_heat_map.png)", "",
+        "![Sensitivity tornado](sensitivity_tornado.png)", "",
     ])
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
@@ -108,6 +126,8 @@ def build_report(out: Path) -> Path:
             {n: runs[n].result for n in ("lhf", "lvad", "lvad_counter") if n in runs}, p),
         "vad_fit.png": lambda p: plot_fit(fit, p),
         "pump_control.png": lambda p: plot_pump_control(control, p),
+        "sensitivity_heat_map.png": lambda p: plot_heat_map(sensitivity, p),
+        "sensitivity_tornado.png": lambda p: plot_tornado(sensitivity, p),
         "report.md": lambda p: p.write_text(text),
     })
     return out / "report.md"

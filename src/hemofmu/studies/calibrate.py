@@ -45,6 +45,7 @@ INDEX_UNITS = (("_l_min", "L/min"), ("_ml_min", "ml/min"), ("_mmhg", "mmHg"), ("
                ("_bpm", "1/min"), ("_fraction", "1"))
 MAX_ITERATIONS = 30
 STEP_TOLERANCE = 1e-7  # largest relative parameter step at convergence
+COST_TOLERANCE = 1e-6  # chi2 gain of a step below which the fit has converged
 MAX_STEP = 0.3  # largest relative change of a parameter in one step (a trust region: far
 #                 steps reach hearts the shooting cannot settle in reasonable time)
 Z95 = 1.959964  # two-sided 95 % normal quantile
@@ -237,9 +238,12 @@ def calibrate(model: Model, targets: Targets, path: Path,
         except (SimulationError, InputError):
             trial_cost = math.inf
         if trial_cost < cost:
+            gain = cost - trial_cost
             current, study, cost, damping = trial, candidate, trial_cost, damping / 3
             if progress:
                 progress(iterations, cost, dict(zip(names, map(float, current), strict=True)))
+            if gain < COST_TOLERANCE:
+                break
         else:
             damping *= 10
     jac = study.absolute / targets.sigmas[:, None]

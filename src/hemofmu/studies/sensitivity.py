@@ -348,6 +348,29 @@ def central_differences(model: Model, parameter: str, indices: list[str],
     return (plus - minus) / (2 * step)
 
 
+def top_table(study: SensitivityStudy, keys: tuple[str, ...] = TORNADO_INDICES,
+              count: int = 8) -> str:
+    """A markdown table: the largest normalised sensitivities of each index in `keys`."""
+    keys = tuple(k for k in keys if k in study.indices)
+    ranked = {k: study.ranked(k, count) for k in keys}
+    lines = ["| rank | " + " | ".join(f"{k} (p/y dy/dp)" for k in keys) + " |",
+             "|---:|" + "---|" * len(keys)]
+    for r in range(count):
+        cells = [f"{ranked[k][r][0]} {ranked[k][r][1]:+.3f}" for k in keys]
+        lines.append(f"| {r + 1} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def floquet_text(study: SensitivityStudy) -> str:
+    """One sentence on the Floquet multipliers of the study's steady state."""
+    facts = study.shooting.summary()
+    moduli = ", ".join(f"{m:.3g}" for m in facts["floquet_moduli"][:5])
+    return (f"Shooting converged in {facts['shooting_iterations']} Newton steps (scaled "
+            f"residual {facts['shooting_residual']:.1e}); the largest Floquet multipliers "
+            f"(trivial volume mode left out) have moduli {moduli}: a perturbation decays "
+            f"1000-fold in {facts['perturbation_decay_beats']:.1f} beats.")
+
+
 def write_csv(study: SensitivityStudy, path: Path) -> None:
     """sensitivity.csv: one row per (index, parameter)."""
     import csv
