@@ -154,8 +154,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     for j, name in enumerate(fit.parameters):
         print(f"{name:<34} {fit.start[j]:>11.5g} -> {fit.estimate[j]:>11.5g} "
               f"+- {Z95 * fit.sd[j]:.3g} (95 %)")
+    gamma = fit.identifiability["collinearity_index_of_estimated"]
     print(f"chi2 {fit.cost:.3g} over {len(fit.targets.keys)} targets, {fit.iterations} "
-          f"iterations; wrote {out}/calibration.json, calibrated.toml")
+          f"iterations; collinearity index of the estimated set {gamma:.3g}"
+          f"{' (> 10: poorly identifiable)' if gamma > 10 else ''}; wrote "
+          f"{out}/calibration.json, calibrated.toml")
     return 0
 
 
