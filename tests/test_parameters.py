@@ -72,7 +72,7 @@ def test_unit_comparison_ignores_white_space(models_copy: Path, edit: Callable) 
 def test_negative_unstressed_volume_is_refused_at_its_declared_bound(models_copy: Path,
                                                                      edit: Callable) -> None:
     edit(parameter_file(models_copy), LA_V0, LA_V0.replace("25.0", "-5.0"))
-    with pytest.raises(InputError, match="LH.atrium.V0: unstressed volume must be >= 0.0"):
+    with pytest.raises(InputError, match=r"LH\.atrium\.V0: unstressed volume must be >= 0\.0"):
         load_model("normal", models_copy)
 
 

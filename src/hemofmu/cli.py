@@ -153,6 +153,53 @@ def cmd_jacobian(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    """Exact index sensitivities at periodic steady state; json, csv, heat map, tornado."""
+    from hemofmu.model import load_model
+    from hemofmu.output.files import json_writer, write_outputs
+    from hemofmu.studies.sensitivity import (
+        plot_heat_map,
+        plot_tornado,
+        sensitivity_study,
+        write_csv,
+    )
+
+    study = sensitivity_study(load_model(args.scenario), args.parameters, args.indices)
+    out = Path(args.out)
+    write_outputs(out, {"sensitivity.json": json_writer(study.to_json()),
+                        "sensitivity.csv": lambda p: write_csv(study, p),
+                        "heat_map.png": lambda p: plot_heat_map(study, p),
+                        "tornado.png": lambda p: plot_tornado(study, p)})
+    key = "cardiac_output_l_min" if "cardiac_output_l_min" in study.indices else study.indices[0]
+    top = ", ".join(f"{name} {value:+.3f}" for name, value in study.ranked(key, 3))
+    print(f"{len(study.indices)} indices x {len(study.parameters)} parameters; {key}: {top}; "
+          f"wrote {out}")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Fit parameters to measured indices; write calibration.json and a scenario file."""
+    from hemofmu.model import load_model
+    from hemofmu.output.files import json_writer, write_outputs
+    from hemofmu.studies.calibrate import Z95, calibrate, load_targets, scenario_text
+
+    model = load_model(args.scenario)
+    path = Path(args.targets)
+    fit = calibrate(model, load_targets(path, model.dae), path)
+    out = Path(args.out)
+    write_outputs(out, {"calibration.json": json_writer(fit.to_json()),
+                        "calibrated.toml": lambda p: p.write_text(scenario_text(fit, path))})
+    for j, name in enumerate(fit.parameters):
+        print(f"{name:<34} {fit.start[j]:>11.5g} -> {fit.estimate[j]:>11.5g} "
+              f"+- {Z95 * fit.sd[j]:.3g} (95 %)")
+    gamma = fit.identifiability["collinearity_index_of_estimated"]
+    print(f"chi2 {fit.cost:.3g} over {len(fit.targets.keys)} targets, {fit.iterations} "
+          f"iterations; collinearity index of the estimated set {gamma:.3g}"
+          f"{' (> 10: poorly identifiable)' if gamma > 10 else ''}; wrote "
+          f"{out}/calibration.json, calibrated.toml")
+    return 0
+
+
 def cmd_cache(args: argparse.Namespace) -> int:
     """Show the kernel cache (folder, kernels, size), or empty it with --clear."""
     from hemofmu.codegen.cache import cache_folder, cached_kernels, clear_cache
@@ -242,6 +289,22 @@ def parser() -> argparse.ArgumentParser:
     jac.add_argument("--out", required=True)
     jac.add_argument("--solver", default="kernel", choices=("kernel", "reference"))
     jac.set_defaults(func=cmd_jacobian)
+    sens = sub.add_parser("sensitivity", help="exact d(index)/d(parameter) at periodic "
+                          "steady state (shooting, CasADi forward sensitivities)")
+    sens.add_argument("scenario")
+    sens.add_argument("--parameters", nargs="+", metavar="NAME",
+                      help="default: every tunable parameter and blood_volume")
+    sens.add_argument("--indices", nargs="+", metavar="KEY",
+                      help="default: every smooth summary index (means, integrals)")
+    sens.add_argument("--out", required=True)
+    sens.set_defaults(func=cmd_sensitivity)
+    cal = sub.add_parser("calibrate", help="fit parameters to measured indices (exact "
+                         "sensitivities, Fisher-information intervals)")
+    cal.add_argument("scenario", help="the starting scenario")
+    cal.add_argument("--targets", required=True, help="TOML: [targets] index = {value, unit, "
+                     "sigma}; optional [estimate] parameters or candidates")
+    cal.add_argument("--out", required=True)
+    cal.set_defaults(func=cmd_calibrate)
     cache = sub.add_parser("cache", help="show the compiled-kernel cache; --clear empties it")
     cache.add_argument("--clear", action="store_true")
     cache.set_defaults(func=cmd_cache)

@@ -9,9 +9,17 @@ from hemofmu.demo.morris import DEMO_INDEX, morris_demo, morris_markdown
 from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
 from hemofmu.demo.vad_identification import identification_section
 from hemofmu.fmu.scenario_run import Run, run_scenario, write_run
+from hemofmu.model import load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.files import write_outputs
 from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_pump, plot_pv_loops
+from hemofmu.studies.sensitivity import (
+    floquet_text,
+    plot_heat_map,
+    plot_tornado,
+    sensitivity_study,
+    top_table,
+)
 from hemofmu.vad.elastance_fit import fit_and_validate, plot_fit
 
 REPORT_KEYS = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic_mmhg",
@@ -65,6 +73,7 @@ def build_report(out: Path) -> Path:
     control = pump_control_study()
     identification = identification_section(out)
     morris = morris_demo(out / "gsa_morris")
+    sensitivity = sensitivity_study(load_model("normal"))
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the compiled kernel of its netlist (the FMU's Radau "
@@ -111,6 +120,15 @@ def build_report(out: Path) -> Path:
         "![Pump controller](pump_control.png)", "",
         identification,
         morris_markdown(morris, f"gsa_morris/morris_{DEMO_INDEX}.png"),
+        "## Sensitivities of `normal` at periodic steady state", "",
+        "Exact d(index)/d(parameter) for every tunable parameter and blood_volume (`hemofmu "
+        "sensitivity normal`): periodic steady state by Newton shooting on the reference "
+        "solver, the steady state's own shift from the bordered shooting system, CasADi IDAS "
+        "forward sensitivities with the jumps at the located valve events. Normalised "
+        "p/y dy/dp; grid maxima and minima (systolic, diastolic pressures) are left out.", "",
+        floquet_text(sensitivity), "", top_table(sensitivity), "",
+        "![Sensitivity heat map](sensitivity_heat_map.png)", "",
+        "![Sensitivity tornado](sensitivity_tornado.png)", "",
     ])
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
@@ -123,6 +141,8 @@ def build_report(out: Path) -> Path:
         "atrial_kick.png": lambda p: plot_atrial_kick(
             {n: runs[n].result for n in ("normal", "normal_atrial")}, p),
         "pump_control.png": lambda p: plot_pump_control(control, p),
+        "sensitivity_heat_map.png": lambda p: plot_heat_map(sensitivity, p),
+        "sensitivity_tornado.png": lambda p: plot_tornado(sensitivity, p),
         "report.md": lambda p: p.write_text(text),
     })
     return out / "report.md"
