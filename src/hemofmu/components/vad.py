@@ -193,11 +193,11 @@ class ElastanceChamber(Component):
 
     parameters = (
         ParameterSpec("E_max", "mmHg/ml", "systolic chamber elastance", positive=False,
-                      minimum=0.0, maximum=10.0),
+                      minimum=0.0, maximum=50.0),
         ParameterSpec("E_min", "mmHg/ml", "diastolic chamber elastance", positive=False,
                       minimum=0.0, maximum=10.0),
         ParameterSpec("V0", "ml", "unstressed chamber volume", positive=False,
-                      minimum=0.0, maximum=200.0),
+                      minimum=-50.0, maximum=200.0),
         ParameterSpec("P_act", "mmHg", "active drive pressure", positive=False,
                       minimum=-100.0, maximum=400.0),
         ParameterSpec("P_pas", "mmHg", "passive drive pressure", positive=False,

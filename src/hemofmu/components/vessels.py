@@ -29,7 +29,7 @@ class Compliance(Component):
 
     parameters = (
         ParameterSpec("C", "ml/mmHg", "compliance", minimum=1e-4, maximum=1e3),
-        ParameterSpec("V0", "ml", "unstressed volume", positive=False, minimum=0.0,
+        ParameterSpec("V0", "ml", "unstressed volume", positive=False, minimum=-1000.0,
                       maximum=5000.0),
     )
     options: ClassVar[dict[str, float]] = {"start_pressure": 10.0}
