@@ -69,11 +69,9 @@ def test_unit_comparison_ignores_white_space(models_copy: Path, edit: Callable) 
     assert load_model("normal", models_copy).value("SAC.arterial_line.R") == 0.06
 
 
-def test_negative_unstressed_volume_is_refused_at_its_declared_bound(models_copy: Path,
-                                                                     edit: Callable) -> None:
+def test_negative_unstressed_volume_is_allowed(models_copy: Path, edit: Callable) -> None:
     edit(parameter_file(models_copy), LA_V0, LA_V0.replace("25.0", "-5.0"))
-    with pytest.raises(InputError, match=r"LH\.atrium\.V0: unstressed volume must be >= 0\.0"):
-        load_model("normal", models_copy)
+    assert load_model("normal", models_copy).value("LH.atrium.V0") == -5.0
 
 
 @pytest.mark.parametrize(("line", "unit", "key"), [

@@ -7,9 +7,9 @@ from pathlib import Path
 
 from hemofmu.model import load_model
 from hemofmu.studies.gsa import Study, run_gsa
-from hemofmu.studies.ranges import DEFAULT_NAMES, DEFAULT_RELATIVE, relative_ranges
+from hemofmu.studies.ranges import DEFAULT_RELATIVE, default_names, relative_ranges
 
-DEMO_PARAMETERS = DEFAULT_NAMES[:10]
+DEMO_PARAMETER_COUNT = 10  # the first of the netlist's default study parameters
 DEMO_INDEX = "cardiac_output_l_min"
 
 
@@ -17,7 +17,8 @@ def morris_demo(out: Path) -> dict:
     """Morris, 2 trajectories over 10 parameters (+-25 %) of `normal`: 22 kernel runs to
     periodic steady state on a LocalCluster; writes out/ (indices.json, the mu*/sigma bars)."""
     shutil.rmtree(out, ignore_errors=True)
-    ranges = relative_ranges(load_model("normal"), "demo", list(DEMO_PARAMETERS),
+    model = load_model("normal")
+    ranges = relative_ranges(model, "demo", default_names(model)[:DEMO_PARAMETER_COUNT],
                              DEFAULT_RELATIVE, "linear")
     study = Study("normal", "morris", 2, tuple(ranges), (DEMO_INDEX,), seed=1)
     return run_gsa(study, out, chunk_size=4, show_progress=False)

@@ -62,6 +62,8 @@ class Dae:
     x_roles: tuple[str, ...] = ()  # per state: "" or a role (components.base.RHYTHMS)
     index_groups: tuple[str, ...] = ()  # the netlist's summary index groups (hemofmu.solve.indices)
     descriptions: dict[str, str] = field(default_factory=dict)  # variable name -> what it is
+    symbols: dict[str, str] = field(default_factory=dict)  # the netlist's symbol -> path
+    study_parameters: tuple[str, ...] = ()  # a global analysis's default parameters
 
     @property
     def inputs(self) -> list[ca.SX]:

@@ -11,7 +11,7 @@ from hemofmu.errors import InputError
 from hemofmu.model.parameters import read_toml, toml_number
 
 NETLIST_KEYS = {"description", "components", "blocks", "connections", "signals", "outputs",
-                "aliases", "inputs", "indices"}
+                "aliases", "inputs", "indices", "study_parameters"}
 BLOCK_KEYS = {"description", "components", "connections", "ports", "signals"}
 
 
@@ -35,7 +35,8 @@ class Netlist:
     outputs: dict[str, str]
     aliases: dict[str, str]
     inputs: dict[str, tuple[str, float]]
-    indices: tuple[str, ...] = ()  # the summary's index groups (hemofmu.solve.indices) it supports
+    indices: tuple[str, ...] = ()  # the summary's index groups (hemofmu.solve.indices)
+    study_parameters: tuple[str, ...] = ()  # what a global analysis varies by default
 
 
 def _instance(source: str, path: str, raw: object) -> Instance:
@@ -94,10 +95,10 @@ def _inputs(source: str, raw: object) -> dict[str, tuple[str, float]]:
     return inputs
 
 
-def _index_groups(source: str, raw: object) -> tuple[str, ...]:
-    """`indices = ["heart", ...]`: the index groups, each once, in order of appearance."""
+def _names(source: str, key: str, raw: object) -> tuple[str, ...]:
+    """A list of names (`indices = ["heart", ...]`), each once, in order of appearance."""
     if not isinstance(raw, list) or not all(isinstance(g, str) for g in raw):
-        raise InputError(source, "indices", "expected a list of index group names")
+        raise InputError(source, key, "expected a list of names")
     return tuple(dict.fromkeys(raw))
 
 
@@ -176,5 +177,6 @@ def load_netlist(path: Path) -> Netlist:
         outputs=dict(data.get("outputs", {})),
         aliases=dict(data.get("aliases", {})),
         inputs=_inputs(source, data.get("inputs", {})),
-        indices=_index_groups(source, data.get("indices", [])),
+        indices=_names(source, "indices", data.get("indices", [])),
+        study_parameters=_names(source, "study_parameters", data.get("study_parameters", [])),
     )

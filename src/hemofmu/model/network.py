@@ -136,9 +136,11 @@ def _signal_resolver(netlist: Netlist, targets: list[ca.SX],
 
 
 def _outputs(netlist: Netlist, scopes: list[Scope], states: list[Variable],
-             algebraics: list[Variable], units: dict[str, str]) -> tuple[list[str], list[ca.SX]]:
-    """Named outputs: the netlist's symbols, the components' outputs, V_total (units added)."""
-    named = {v.name: v.symbol for v in states + algebraics}
+             algebraics: list[Variable], modes: list[Variable],
+             units: dict[str, str]) -> tuple[list[str], list[ca.SX]]:
+    """Named outputs: the netlist's symbols (of states, algebraics, modes or component
+    outputs), the components' outputs, V_total (units added)."""
+    named = {v.name: v.symbol for v in states + algebraics + modes}
     named.update({name: expr for s in scopes for name, expr, _ in s.outputs})
     units.update({name: unit for s in scopes for name, _, unit in s.outputs})
     names, exprs = [], []
@@ -236,7 +238,7 @@ def flatten(netlist: Netlist) -> Dae:
         raise InputError(netlist.source, latches[0].name, "latches may feed outputs only, "
                          "not derivatives, residuals or guards")
     units = {v.name: v.unit for v in states + algebraics + modes + open_inputs + latches}
-    y_names, y_exprs = _outputs(netlist, scopes, states, algebraics, units)
+    y_names, y_exprs = _outputs(netlist, scopes, states, algebraics, modes, units)
     descriptions = _descriptions(netlist, scopes, states + algebraics + modes + latches)
     input_names, input_starts = _input_names(netlist, open_inputs)
     _check_aliases(netlist, specs,
@@ -271,4 +273,6 @@ def flatten(netlist: Netlist) -> Dae:
         x_roles=tuple(v.role for v in states),
         descriptions=descriptions,
         index_groups=netlist.indices,
+        symbols=dict(netlist.outputs),
+        study_parameters=netlist.study_parameters,
     )

@@ -13,7 +13,7 @@ a named list, or both (explicit bounds win):
 
 A parameter whose value is 0 has no relative range: give it absolute bounds. Every bound
 must lie inside the parameter's declared limits (its component's minimum/maximum). Without
-a file, DEFAULT_NAMES of the scenario (about 15 parameters) take DEFAULT_RELATIVE.
+a file, the netlist's `study_parameters` (about 15) take DEFAULT_RELATIVE.
 """
 
 from __future__ import annotations
@@ -28,15 +28,6 @@ from hemofmu.model.dae import Dae
 from hemofmu.model.parameters import normalise_unit, read_toml
 
 DEFAULT_RELATIVE = 0.25
-# Physiologically meaningful parameters: elastances, resistances, compliances, unstressed
-# volumes, blood volume, heart rate, and the pump's driver where the scenario has one.
-DEFAULT_NAMES = (
-    "HR", "Emax_lv", "Emax_rv", "LH.ventricle.kE", "LH.ventricle.V0",
-    "SAC.arteries.C", "SAC.periphery.C", "SAC.splanchnic_resistance.R",
-    "SAC.extrasplanchnic_resistance.R", "SVC.splanchnic_veins.C", "SVC.extrasplanchnic_veins.V0",
-    "PAC.arteries.C", "PAC.peripheral_resistance.R", "PVC.veins.C", "blood_volume",
-)
-PUMP_NAMES = ("LVAD.driver.P_max", "LVAD.driver.P_min", "LVAD.driver.SYS", "LVAD.driver.BPM")
 SCALES = ("linear", "log")
 
 
@@ -121,10 +112,14 @@ def explicit_range(model: Model, source: str, key: str, raw: object) -> Range:
 
 
 def default_names(model: Model) -> list[str]:
-    """DEFAULT_NAMES, plus the LVAD driver's settings where the scenario has that pump."""
-    names = list(DEFAULT_NAMES)
-    names += [n for n in PUMP_NAMES if n in model.dae.parameter_specs]
-    return names
+    """The netlist's `study_parameters` (a pump block's part adds its driver settings); an
+    entry the model lacks is an InputError naming it."""
+    for name in model.dae.study_parameters:
+        full_name(model.dae, str(model.scenario.netlist), name)
+    if not model.dae.study_parameters:
+        raise InputError(str(model.scenario.netlist), "study_parameters",
+                         "the netlist names no default study parameters: give --ranges")
+    return list(model.dae.study_parameters)
 
 
 def load_ranges(model: Model, path: Path | None) -> list[Range]:

@@ -53,12 +53,13 @@ SMOOTH_STATS = {beat_mean: (1.0, 1), flow_l_min: (ML_S_TO_L_MIN, 1),
                 total_flow_l_min: (ML_S_TO_L_MIN, 1)}
 NOT_SMOOTH = ("maximum or minimum read from the output grid, share or per-pump-beat figure: "
               "left out (not smooth in p)")
-# key -> (volume signal, valve closing at end-diastole, valve closing at end-systole)
+# key -> (volume signal, valve closing at end-diastole, valve closing at end-systole): the
+# netlist's symbols of the volumes and of the valves' modes
 VALVE_EVENT_INDICES = {
-    "lv_edv_ml": ("V_lv", "LH.mitral_valve.open", None),
-    "lv_esv_ml": ("V_lv", None, "LH.aortic_valve.open"),
-    "lv_ejection_fraction": ("V_lv", "LH.mitral_valve.open", "LH.aortic_valve.open"),
-    "rv_ejection_fraction": ("V_rv", "RH.tricuspid_valve.open", "RH.pulmonary_valve.open"),
+    "lv_edv_ml": ("V_lv", "open_mi", None),
+    "lv_esv_ml": ("V_lv", None, "open_ao"),
+    "lv_ejection_fraction": ("V_lv", "open_mi", "open_ao"),
+    "rv_ejection_fraction": ("V_rv", "open_tr", "open_pu"),
 }
 TORNADO_INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg")
 NEGLIGIBLE = 1e-6  # |normalised sensitivity| below this is reported as negligible
@@ -126,9 +127,10 @@ class ValveEventIndex:
 def valve_event_indices(dae: Dae) -> dict[str, ValveEventIndex]:
     """The EDV/ESV/EF indices the model has (volume a function of x and p only)."""
     found = {}
-    for key, (signal, filling, ejecting) in VALVE_EVENT_INDICES.items():
+    for key, (signal, *closing) in VALVE_EVENT_INDICES.items():
         volume = signal_expression(dae, signal)
-        valves = [v for v in (filling, ejecting) if v is not None]
+        filling, ejecting = (dae.symbols.get(s) if s else None for s in closing)
+        valves = [dae.symbols.get(s) for s in closing if s]
         if volume is None or any(v not in dae.m_names for v in valves) or \
                 ca.depends_on(volume, ca.vertcat(dae.z, dae.m, dae.d, dae.t)):
             continue
