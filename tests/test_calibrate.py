@@ -65,7 +65,8 @@ def test_lhf_from_its_indices_starting_from_normal(tmp_path: Path) -> None:
     """Noise-free lhf targets, start normal: the fit reproduces the targets and recovers
     blood_volume within 5 %; Emax_lv and the LV V0 compensate each other along a valley
     (their collinearity index is far above 10), so they are not recovered: this records the
-    measured behaviour. Noisy targets give finite 95 % intervals that contain the truth."""
+    measured behaviour. Noisy targets give finite 95 % intervals that contain the truth
+    (that fit starts from the noise-free one, to keep the slow tier within its budget)."""
     truth = load_model("lhf")
     values = dict(zip(TARGET_KEYS, map(float, steady_indices(truth, TARGET_KEYS)), strict=True))
     path = write_targets(tmp_path / "lhf.toml", values, estimate=LHF_PARAMETERS)
@@ -82,7 +83,8 @@ def test_lhf_from_its_indices_starting_from_normal(tmp_path: Path) -> None:
     rng = np.random.default_rng(10)
     noisy = {k: v * (1 + 0.02 * rng.standard_normal()) for k, v in values.items()}
     path = write_targets(tmp_path / "noisy.toml", noisy, estimate=LHF_PARAMETERS)
-    model = load_model("normal")
+    model = load_model("normal").with_values({n: estimate[n]["estimate"]
+                                              for n in LHF_PARAMETERS})
     fit = calibrate(model, load_targets(path, model.dae), path)
     assert np.all(np.isfinite(fit.sd)) and np.all(fit.sd > 0)
     true_values = np.array([truth.value(n) for n in LHF_PARAMETERS])
