@@ -22,6 +22,14 @@ def finish(fig: plt.Figure, axes: list, path: Path, legend_loc: str = "upper rig
     plt.close(fig)
 
 
+def label_stack(axes: list, ylabels: tuple[str, ...], xlabel: str, title: str) -> None:
+    """Y labels of stacked panels, the x label of the bottom one, the title of the top one."""
+    for ax, label in zip(axes, ylabels, strict=True):
+        ax.set_ylabel(label)
+    axes[-1].set_xlabel(xlabel)
+    axes[0].set_title(title)
+
+
 def _last(result: Result, beats: int) -> tuple:
     a, b = result.last_beats(beats)
     mask = result.window(a, b)
@@ -38,11 +46,8 @@ def plot_waveforms(result: Result, path: Path, title: str, beats: int = 3) -> No
         axes[1].plot(t, result[name][mask], label=name)
     for name in ("Q_ao", "Q_mi", "Q_pu", "Q_tr"):
         axes[2].plot(t, result[name][mask], label=name)
-    axes[0].set_ylabel("left heart, mmHg")
-    axes[1].set_ylabel("right heart, mmHg")
-    axes[2].set_ylabel("valve flow, ml/s")
-    axes[2].set_xlabel("time in window, s")
-    axes[0].set_title(title)
+    label_stack(axes, ("left heart, mmHg", "right heart, mmHg", "valve flow, ml/s"),
+                "time in window, s", title)
     finish(fig, axes, path)
 
 
@@ -83,11 +88,8 @@ def plot_pump(result: Result, path: Path, title: str, seconds: float = 3.0) -> N
     axes[0].plot(t, result["Q_in"][mask], label="Q_in", alpha=0.8)
     axes[1].plot(t, result["V_vad"][mask], color="tab:green", label="V_vad")
     axes[2].plot(t, result["P_pn"][mask], color="tab:red", label="P_pn")
-    axes[0].set_ylabel("pump flow, ml/s")
-    axes[1].set_ylabel("chamber volume, ml")
-    axes[2].set_ylabel("driver pressure, mmHg")
-    axes[2].set_xlabel("time in window, s")
-    axes[0].set_title(title)
+    label_stack(axes, ("pump flow, ml/s", "chamber volume, ml", "driver pressure, mmHg"),
+                "time in window, s", title)
     finish(fig, axes, path)
 
 
@@ -104,9 +106,7 @@ def plot_atrial_kick(results: dict[str, Result], path: Path) -> None:
             for ax in axes:
                 ax.axvspan(t[contracting][0], t[contracting][-1], color="tab:orange",
                            alpha=0.12)
-    axes[0].set_ylabel("left atrium, mmHg")
-    axes[1].set_ylabel("mitral flow, ml/s")
-    axes[2].set_ylabel("LV volume, ml")
-    axes[2].set_xlabel("time in the last beat, s (shaded: atrial systole)")
-    axes[0].set_title("The atrial kick: passive and contracting atria")
+    label_stack(axes, ("left atrium, mmHg", "mitral flow, ml/s", "LV volume, ml"),
+                "time in the last beat, s (shaded: atrial systole)",
+                "The atrial kick: passive and contracting atria")
     finish(fig, axes, path, "best")

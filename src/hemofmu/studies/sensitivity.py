@@ -130,8 +130,8 @@ def valve_event_indices(dae: Dae) -> dict[str, ValveEventIndex]:
     for key, (signal, *closing) in VALVE_EVENT_INDICES.items():
         volume = signal_expression(dae, signal)
         filling, ejecting = (dae.symbols.get(s) if s else None for s in closing)
-        valves = [dae.symbols.get(s) for s in closing if s]
-        if volume is None or any(v not in dae.m_names for v in valves) or \
+        named = [mode for mode, s in zip((filling, ejecting), closing, strict=True) if s]
+        if volume is None or any(mode not in dae.m_names for mode in named) or \
                 ca.depends_on(volume, ca.vertcat(dae.z, dae.m, dae.d, dae.t)):
             continue
         function = ca.Function(key, [dae.x, dae.p], [volume, ca.jacobian(volume, dae.x),
