@@ -1,5 +1,6 @@
 """Method 1 (elastance POLVAD) fitted to method 2 with IPOPT: the fit converges, improves on
-the initial guess, and the stored parameter file is the fit's output format."""
+the initial guess, and the stored parameter file is the fit's output format. Slow tier: the
+fit takes 20-35 s on this machine."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from hemofmu.model import load_model
 from hemofmu.model.parameters import check_entry, load_parameter_file
 from hemofmu.model.scenarios import UNITS
 from hemofmu.vad.elastance_fit import FITTED, fit_and_validate, parameter_file_text
+
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
