@@ -20,7 +20,7 @@ SOLVER_SETTINGS = (
     ("solver.step_max", "s", 2e-3, "largest Radau IIA step (steps also end on its multiples)"),
     ("solver.tolerance", "1", 1e-6, "Newton tolerance (relative and absolute)"),
     ("solver.error_tolerance", "1", 1e-3, "local error tolerance of the step-size control "
-     "(relative and absolute)"),
+     "(relative; absolute times each state's typical magnitude: 100 ml/s for flows, else 1)"),
 )
 SOLVER_STATISTICS = (
     ("solver.steps", "accepted Radau IIA steps since initialization"),

@@ -36,6 +36,7 @@ typedef struct {
     int dirty;            /* parameters/inputs/states changed: re-solve z and the modes */
     int lu_valid;         /* cached stage-Jacobian factorisation usable */
     double lu_h;
+    double contraction;   /* the last stage Newton's contraction rate (error control) */
     double lu_m[HM_ARR(HM_NM)];
     int piv[HM_NW];
     /* the factors' nonzeros, column by column (the stage Jacobian is sparse): rows and

@@ -21,8 +21,14 @@
 #define SAFETY 0.9
 #define FACTOR_MIN 0.2
 #define FACTOR_MAX 4.0
+#define SLOW_RATE 0.5    /* error control: contraction that asks for a fresh factorisation */
+#define RATE_FLOOR 0.03  /* error control: least contraction assumed for a first iterate */
+#define GROW_ERR 0.05    /* error control: a level grows only below this error ... */
+#define KEEP_ERR 1.0     /* ... and is kept up to this one (hysteresis) */
 
 static const double RADAU_C[HM_NSTAGE] = HM_RADAU_C;
+/* each state's typical magnitude in its unit: the absolute part of its error scale */
+static const double X_TYPICAL[HM_ARR(HM_NX)] = HM_X_TYPICAL;
 /* the predictor and the dense output below are the 2-stage collocation polynomial */
 typedef char hm_two_stages[HM_NSTAGE == 2 ? 1 : -1];
 
@@ -194,6 +200,7 @@ int hm_initialize(hm_instance *inst) {
     for (int i = 0; i < HM_NM; i++) d->m[i] = 0.0;
     d->lu_valid = 0;
     d->prev_valid = 0;
+    d->contraction = 1.0;
     d->h_next = d->step_max;
     d->dirty = 0;
     double latch_start[HM_ARR(HM_ND)];  /* the start modes are no event: latches keep d0 */
@@ -271,17 +278,28 @@ static int lu_usable(const hm_data *d, double h) {
  * gives up when full Newton has diverged twice (the caller halves the step: the iterates
  * of a step too long for a new mode oscillated for all 20 iterations, each refactorised;
  * giving up at the first divergence halved steps that would have converged).
- * Converged when the last update is below the tolerance (scaled by 1 + |w|); a stopping
- * test on the estimated contraction rate saved 30 % of the iterations but left 100x
- * more Newton error in the result, so it is not used. */
+ * Converged when the last update is below the Newton tolerance (scaled by 1 + |w|).
+ * With error control on, also when the remaining Newton error, estimated from the
+ * contraction rate theta as theta / (1 - theta) ||dw|| (Hairer & Wanner, Solving ODEs II,
+ * IV.8, eq. 8.10-8.11, RADAU5's test), is below the Newton tolerance; a first iterate is
+ * judged with the last solve's rate, at least RATE_FLOOR (the last rate alone, often
+ * 1e-8 after a fresh factorisation, accepted first iterates that raised the beat-start
+ * error 100x). Tied to the error tolerance (RADAU5's kappa 0.03) the test left 1.8e-5
+ * (`normal`) and 4.8e-5 (`lvad`) beat-start errors, above the 1e-5 aimed at. With error
+ * control on, a slow contraction (above SLOW_RATE, not 0.25) first refreshes the
+ * factorisation once and only then switches to full Newton. */
 static int newton_stages(hm_instance *inst, double h) {
     hm_data *d = &inst->d;
     double *w = inst->stage_w, *r = inst->stage_r;
     double previous = INFINITY;
-    int full = 0, diverging = 0;
+    int full = 0, refresh = 0, fresh = 0, diverging = 0;
+    int controlled = d->step_min < d->step_max;
     for (int it = 0; it < 2 * MAX_NEWTON; it++) {
-        if ((full || !lu_usable(d, h)) && factor_stage_jacobian(inst, h) != HM_OK)
-            return HM_FAIL;
+        if (full || refresh || !lu_usable(d, h)) {
+            if (factor_stage_jacobian(inst, h) != HM_OK) return HM_FAIL;
+            fresh = 1;
+            refresh = 0;
+        }
         inst->arg[0] = w; inst->arg[1] = &d->t; inst->arg[2] = &h; inst->arg[3] = d->x;
         inst->arg[4] = d->u; inst->arg[5] = d->p; inst->arg[6] = d->m;
         inst->res[0] = r;
@@ -293,8 +311,16 @@ static int newton_stages(hm_instance *inst, double h) {
         double err = scaled_norm(HM_NW, r, w, d->tolerance);
         if (err < 1.0) return HM_OK;
         if (!isfinite(err)) return HM_FAIL;
+        if (controlled) {
+            double rate = it > 0 ? err / previous : fmax(d->contraction, RATE_FLOOR);
+            if (it > 0) d->contraction = rate;
+            if (rate < 0.9 && rate / (1.0 - rate) * err <= 1.0) return HM_OK;
+        }
         if (full && err > previous && ++diverging == 2) return HM_FAIL;
-        if (err > 0.25 * previous) full = 1;
+        if (err > (controlled ? SLOW_RATE : 0.25) * previous) {
+            if (controlled && !fresh) refresh = 1;
+            else full = 1;
+        }
         previous = err;
     }
     return HM_FAIL;
@@ -337,7 +363,9 @@ static void initial_stages(hm_instance *inst, double h, const double *slope) {
  * h f0 - 9/2 Z1 + 1/2 Z2. It needs no earlier step, so it holds right after a start or an
  * event. It is filtered through the stage iteration matrix (I - h A J, the last
  * factorisation) so that stiff components, which the L-stable method damps, do not shrink
- * the step (Shampine's filter, as RADAU5's (I - h gamma0 J)^-1). */
+ * the step (Shampine's filter, as RADAU5's (I - h gamma0 J)^-1). State i is scaled by
+ * error_tolerance (X_TYPICAL[i] + |x_i|), RADAU5's atol + rtol |x| with atol the state's
+ * typical magnitude times the tolerance. */
 static double step_error(hm_instance *inst, double h) {
     const double *slope = inst->slope;
     const int n = HM_NX + HM_NZ;
@@ -352,7 +380,11 @@ static double step_error(hm_instance *inst, double h) {
     }
     stage_solve(d, e);
     for (int k = 0; k < HM_NSTAGE; k++)
-        worst = fmax(worst, scaled_norm(HM_NX, e + k * n, w + n, d->error_tolerance));
+        for (int i = 0; i < HM_NX; i++) {
+            double q = fabs(e[k * n + i]) /
+                       (d->error_tolerance * (X_TYPICAL[i] + fabs(w[n + i])));
+            if (!(q <= worst)) worst = q;  /* also catches NaN */
+        }
     return worst;
 }
 
@@ -458,8 +490,12 @@ static void accept(hm_instance *inst, double h) {
 /* The step-size controller: desired h_new = h clamp(SAFETY err^(-1/3), FACTOR_MIN,
  * FACTOR_MAX) for the order-2 estimate (err ~ h^3), rounded down to a level
  * step_max / 2^k (at least step_min). Levels keep the step, and so its factorisation,
- * unchanged while the error allows it, and their steps end on multiples of step_max. */
+ * unchanged while the error allows it, and their steps end on multiples of step_max.
+ * Hysteresis: a level with an error in (GROW_ERR, KEEP_ERR] is kept (a level's error
+ * changes 8x between levels; without it steps doubled at 0.09 and halved at 0.73, each
+ * change a factorisation). */
 static double step_level(const hm_data *d, double h, double err) {
+    if (err > GROW_ERR && err <= KEEP_ERR) return h;
     double factor = err > 0.0 ? SAFETY * pow(err, -1.0 / 3.0) : FACTOR_MAX;
     double desired = h * fmin(FACTOR_MAX, fmax(FACTOR_MIN, factor));
     double level = d->step_max;
