@@ -37,6 +37,9 @@ typedef struct {
     int lu_valid;         /* cached stage-Jacobian factorisation usable */
     double lu_h;
     double contraction;   /* the last stage Newton's contraction rate (error control) */
+    double event_level[HM_ARR(HM_NM)];  /* error control: the step level proposed after the
+                                           first step after the last event of each mode */
+    int event_mode;       /* error control: 1 + the mode whose event the step follows, or 0 */
     double lu_m[HM_ARR(HM_NM)];
     int piv[HM_NW];
     /* the factors' nonzeros, column by column (the stage Jacobian is sparse): rows and

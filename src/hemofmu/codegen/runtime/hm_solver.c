@@ -201,6 +201,8 @@ int hm_initialize(hm_instance *inst) {
     d->lu_valid = 0;
     d->prev_valid = 0;
     d->contraction = 1.0;
+    for (int i = 0; i < HM_NM; i++) d->event_level[i] = 0.0;
+    d->event_mode = 0;
     d->h_next = d->step_max;
     d->dirty = 0;
     double latch_start[HM_ARR(HM_ND)];  /* the start modes are no event: latches keep d0 */
@@ -503,9 +505,23 @@ static double step_level(const hm_data *d, double h, double err) {
     return fmax(d->step_min, level);
 }
 
-/* one accepted step of length h, retried shorter while its error estimate exceeds the
- * tolerance (down to step_min) or Newton fails (halved, down to any length), and cut at
- * the first guard zero. `level` is the controller's step, of which h may be a part. */
+/* The first step after an event starts at the level proposed after the first step after
+ * the last event of the same mode (the first mode that toggled), if there was one. The
+ * transient after a valve event sets the step there, and the level from before the event
+ * was rejected once or twice (an error of about 300 at 8 ms, 8 at 1.25 ms in `normal`),
+ * each rejection a factorisation and a Newton solve. */
+static void start_after_event(hm_data *d, const double *m_before) {
+    d->event_mode = 0;
+    for (int i = 0; i < HM_NM && !d->event_mode; i++)
+        if (d->m[i] != m_before[i]) d->event_mode = i + 1;
+    if (d->event_mode && d->event_level[d->event_mode - 1] > 0.0)
+        d->h_next = d->event_level[d->event_mode - 1];
+}
+
+/* one accepted step of length h, cut at the first guard zero, retried shorter while the
+ * error estimate of the (cut) step exceeds the tolerance (down to step_min) or Newton
+ * fails (halved, down to any length). `level` is the controller's step, of which h may
+ * be a part. */
 static int step_once(hm_instance *inst, double h, double level) {
     hm_data *d = &inst->d;
     double alg[HM_ARR(HM_NZ)];
@@ -518,29 +534,39 @@ static int step_once(hm_instance *inst, double h, double level) {
             level = fmin(level, h);
             continue;
         }
+        /* a step that crosses a guard is first cut at the zero: the estimate of a step
+         * across the kink rejected it at about one step per event */
+        double step = h;
+        int event = end_guard(inst, h) < 0.0;
+        if (event && locate_event(inst, h, &step) != HM_OK) {
+            if (++halvings > MAX_HALVINGS) break;
+            h *= 0.5;
+            level = fmin(level, h);
+            continue;
+        }
         /* fixed steps (step_min = step_max) need no estimate */
-        double err = d->step_min < d->step_max ? step_error(inst, h) : 0.0;
-        if (err > 1.0 && h > d->step_min * (1.0 + 1e-6)) {
+        double err = d->step_min < d->step_max ? step_error(inst, step) : 0.0;
+        if (err > 1.0 && step > d->step_min * (1.0 + 1e-6)) {
             d->counters[HM_STAT_REJECTED_STEPS] += 1.0;
-            level = fmin(step_level(d, h, err), 0.5 * level);
+            level = fmin(step_level(d, step, err), 0.5 * level);
             h = fmin(h, level);
             continue;
         }
         /* a partial step (to an event or a communication point) says little about the level */
-        d->h_next = h < 0.5 * level ? level : step_level(d, level, err * pow(level / h, 3.0));
-        if (end_guard(inst, h) < 0.0) {
-            double h_event;
-            if (locate_event(inst, h, &h_event) != HM_OK) {
-                if (++halvings > MAX_HALVINGS) break;
-                h *= 0.5;
-                level = fmin(level, h);
-                continue;
-            }
-            accept(inst, h_event);
+        d->h_next = step < 0.5 * level ? level
+                                       : step_level(d, level, err * pow(level / step, 3.0));
+        if (event) {
+            accept(inst, step);
             d->counters[HM_STAT_EVENTS] += 1.0;
             d->prev_valid = 0;
-            return hm_consistent_modes(inst);
+            double m_before[HM_ARR(HM_NM)];
+            memcpy(m_before, d->m, sizeof m_before);
+            int status = hm_consistent_modes(inst);
+            if (d->step_min < d->step_max) start_after_event(d, m_before);
+            return status;
         }
+        if (d->event_mode) d->event_level[d->event_mode - 1] = d->h_next;
+        d->event_mode = 0;
         accept(inst, h);
         return HM_OK;
     }
