@@ -1,16 +1,21 @@
 """Periodic steady state by Newton shooting on the beat map of the reference solver.
 
-F(x0) = Phi_T(x0) - x0 = 0 for the state x0 at a beat start, T the heart period. Phi_T is
+F(x0) = Phi_T(x0) - x0 = 0 for the state x0 at a heart-beat start, T the common period of
+heart and asynchronous pumps (K heart beats, periodic.common_period_beats). Phi_T is
 the reference solver (CasADi IDAS, modes fixed between located events). Its Jacobian, the
 monodromy matrix M = dPhi_T/dx0, is exact: each event-free segment is differentiated by
 CasADi's forward sensitivities of the integrator (z made consistent by a differentiable
 rootfinder), and at each event the sensitivities jump by (f- - f+) dtau/dx0, with
-dtau/dx0 = -(dg/dx S) / (dg/dt) from the guard g that crossed (z eliminated).
+dtau/dx0 = -(dg/dx S) / (dg/dt) from the guard g that crossed (z eliminated). The
+algebraics and their sensitivities are left out of IDAS's error test: at a kink of the
+algebraic equations that is no mode (the ventricle's max(-dV/dt, 0), crossed without a
+valve event when a weak ventricle has both valves open) dz/dx0 jumps while dx/dx0 stays
+continuous, and with dz/dx0 error-tested IDAS cannot step across the jump.
 
 Total blood volume is conserved, so I - M is singular: the Newton step solves the bordered
 least-squares system [M - I; dV/dx] dx = -[F; V - blood_volume]. Phase states and
 accumulating states (`dae.x_periodic` False) are no unknowns: they are held at their
-beat-start values. v1 handles scenarios whose common heart-pump period is one beat.
+beat-start values (over K beats an asynchronous pump's phase advances by a whole number).
 """
 
 from __future__ import annotations
@@ -25,7 +30,12 @@ from hemofmu.model import Model
 from hemofmu.model.dae import Dae
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.master_loop import next_beat_end, run_loop
-from hemofmu.solve.periodic import common_period_beats, moving_states, phase_rates
+from hemofmu.solve.periodic import (
+    MAX_COMMON_BEATS,
+    common_period_beats,
+    moving_states,
+    phase_rates,
+)
 from hemofmu.solve.reference import (
     ReferenceSolver,
     ReferenceStepper,
@@ -53,6 +63,7 @@ class Shooting:
     monodromy: np.ndarray  # dPhi_T/dx0 over the unknowns (moving states)
     residuals: list[float]  # scaled residual before each Newton step, last one converged
     multipliers: np.ndarray  # Floquet multipliers without the trivial one, by modulus desc.
+    period_beats: int = 1  # heart beats in the period T (heart and pumps back in phase)
 
     @property
     def iterations(self) -> int:
@@ -66,9 +77,10 @@ class Shooting:
             "steady_state_method": "shooting",
             "shooting_iterations": self.iterations,
             "shooting_residual": self.residuals[-1],
+            "shooting_period_beats": self.period_beats,
             "floquet_max_modulus": largest,
             "floquet_moduli": [float(v) for v in np.abs(self.multipliers)],
-            "perturbation_decay_beats": (math.log(1e-3) / math.log(largest)
+            "perturbation_decay_beats": (self.period_beats * math.log(1e-3) / math.log(largest)
                                          if 0.0 < largest < 1.0 else math.inf),
         }
 
@@ -104,7 +116,7 @@ class Sensitivities:
             problem["quad"] = ca.substitute(integrands, dae.t, start + tau * length) * length
         out = ca.integrator("idas_sens", "idas", problem, 0.0, [1.0], {
             "abstol": solver.atol, "reltol": solver.rtol, "max_num_steps": 100000,
-            "calc_ic": False, "step0": SENSITIVITY_STEP0,
+            "calc_ic": False, "step0": SENSITIVITY_STEP0, "suppress_algebraic": True,
             "disable_internal_warnings": True})(x0=x0, z0=z0, p=full)
         w = ca.vertcat(out["xf"], out["qf"]) if self.nq else out["xf"]
         # forward mode forced: with many parameters CasADi would pick IDAS's adjoint, which
@@ -249,6 +261,23 @@ def simulate_beats(model: Model, solver: ReferenceSolver, s: State, beats: int,
     return stepper, to_result(model.dae, stepper.trace, outcome, stepper.located)
 
 
+def period_beats(model: Model, p: np.ndarray) -> int:
+    """K: the heart beats after which heart and asynchronous pumps are back in phase;
+    SimulationError when that takes more than MAX_COMMON_BEATS (quasi-periodic run)."""
+    beats = common_period_beats(model.dae, p)
+    if beats is None:
+        raise SimulationError(f"{model.scenario.name}: heart and pump come back in phase only "
+                              f"after more than {MAX_COMMON_BEATS} beats (quasi-periodic); "
+                              "no periodic steady state to shoot for")
+    return beats
+
+
+def period_end(dae: Dae, s: State, beats: int) -> float:
+    """Time (s) of the heart-beat start `beats` beats after the beat that s is in."""
+    rate = phase_rates(dae, s.p)[dae.heart_phase]
+    return next_beat_end(dae, s.t, s.x, s.p) + (beats - 1) / rate
+
+
 def scaled_residual(x: np.ndarray, x_next: np.ndarray) -> float:
     """max |x_next - x| / max(|x|, 1) (each state scaled)."""
     return float(np.max(np.abs(x_next - x) / np.maximum(np.abs(x), 1.0)))
@@ -306,16 +335,15 @@ def shoot(model: Model, experiment: Experiment | None = None,
           warmup_beats: int = WARMUP_BEATS,
           start: State | None = None) -> tuple[Shooting, ReferenceSolver]:
     """Newton shooting to periodic steady state from the state after `warmup_beats` beats
-    (or from the beat-start state `start`, e.g. the steady state of nearby parameters).
+    (or from the beat-start state `start`, e.g. the steady state of nearby parameters),
+    over the common period of heart and pumps (K heart beats from a heart-beat start).
 
     The scenario's events are applied from the start (the steady state is that of the final
     parameters). Raises SimulationError when Newton does not converge in MAX_ITERATIONS.
     """
     experiment = experiment or Experiment(duration=math.inf)
     dae, p = model.dae, final_parameters(model)
-    if common_period_beats(dae, p) != 1:
-        raise SimulationError(f"{model.scenario.name}: shooting handles only a common "
-                              "heart-pump period of 1 beat")
+    beats = period_beats(model, p)
     solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)
     sens = Sensitivities(solver)
     if start is None:
@@ -327,7 +355,7 @@ def shoot(model: Model, experiment: Experiment | None = None,
     moving, volume = moving_states(dae), VolumeConstraint(dae, p)
     residuals: list[float] = []
     for iteration in range(MAX_ITERATIONS + 1):
-        end, total = beat_map(solver, sens, s, next_beat_end(dae, s.t, s.x, s.p), experiment)
+        end, total = beat_map(solver, sens, s, period_end(dae, s, beats), experiment)
         x = s.x.copy()
         gap, grad = volume(x)
         # the volume gap counts too: a periodic start (steady state of other parameters)
@@ -336,7 +364,8 @@ def shoot(model: Model, experiment: Experiment | None = None,
                              abs(gap) / max(volume.target, 1.0)))
         monodromy = total[np.ix_(moving, moving)]
         if residuals[-1] <= RESIDUAL_TOLERANCE:
-            return Shooting(s, monodromy, residuals, floquet_multipliers(monodromy)), solver
+            return Shooting(s, monodromy, residuals, floquet_multipliers(monodromy),
+                            beats), solver
         if iteration == MAX_ITERATIONS:
             break
         x[moving] += newton_step(monodromy, (end.x - s.x)[moving], gap, grad[moving],
@@ -351,7 +380,7 @@ def shoot(model: Model, experiment: Experiment | None = None,
 class SteadyStateSensitivity:
     """Derivatives of the periodic steady state w.r.t. k parameter directions."""
 
-    period: float  # s, the beat
+    period: float  # s, the common period of heart and pumps (K beats)
     d_period: np.ndarray  # dT/dp (k)
     quadratures: np.ndarray  # integrals of the integrands over the beat (nq)
     d_quadratures: np.ndarray  # their total derivatives (nq x k), steady-state shift included
@@ -360,7 +389,8 @@ class SteadyStateSensitivity:
 
 
 def period_gradient(dae: Dae, p: np.ndarray, period: float) -> np.ndarray:
-    """dT/dp of the heart period T = 1/rate (s per parameter unit), from the phase rate."""
+    """dT/dp of the period T = K/rate of K heart beats (s per parameter unit), from the
+    heart's phase rate."""
     rates = dae.f_phase_rates(dae.p)[dae.phase_names.index(dae.heart_phase)]
     gradient = ca.Function("rate_gradient", [dae.p], [ca.jacobian(rates, dae.p)])(p)
     rate = phase_rates(dae, p)[dae.heart_phase]
@@ -370,10 +400,10 @@ def period_gradient(dae: Dae, p: np.ndarray, period: float) -> np.ndarray:
 def steady_state_sensitivity(model: Model, found: Shooting, solver: ReferenceSolver,
                              sens: Sensitivities, experiment: Experiment
                              ) -> SteadyStateSensitivity:
-    """One beat from the converged state with parameter sensitivities; the shift of the
+    """One period from the converged state with parameter sensitivities; the shift of the
     steady state from the bordered system [M - I; dV/dx] dx0 = -[dPhi/dp; dV/dp]."""
     dae, s, nx = model.dae, found.state, sens.nx
-    t_end = next_beat_end(dae, s.t, s.x, s.p)
+    t_end = period_end(dae, s, found.period_beats)
     period = t_end - s.t
     d_period = period_gradient(dae, s.p, period) @ sens.directions
     events: list[EventDerivative] = []
@@ -395,9 +425,10 @@ def steady_state_sensitivity(model: Model, found: Shooting, solver: ReferenceSol
 
 
 def shooting_run(model: Model, beats: int = WARMUP_BEATS) -> tuple[Result, dict]:
-    """Shoot to periodic steady state, then simulate `beats` beats from it (reference
-    solver): the Result and the shooting facts for the summary."""
+    """Shoot to periodic steady state, then simulate `beats` beats from it (rounded up to
+    whole common periods; reference solver): the Result and the shooting facts."""
     experiment = Experiment(duration=math.inf)
     found, solver = shoot(model, experiment)
+    beats = -(-beats // found.period_beats) * found.period_beats
     _, result = simulate_beats(model, solver, found.state, beats, experiment)
     return result, found.summary()
