@@ -80,11 +80,15 @@ def test_shooting_refuses_the_kernel(capsys: pytest.CaptureFixture[str]) -> None
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["normal", "lhf"])
+@pytest.mark.parametrize("name", ["normal", "lhf", "rhf"])
 def test_shooting_indices_match_beat_by_beat(name: str, request: pytest.FixtureRequest) -> None:
-    """The main indices of the shooting run agree with the reference beat-by-beat run."""
+    """The shooting run converges (at most 8 steps, residual 1e-8) and its main indices
+    agree with the reference beat-by-beat run. rhf: its weak RV crosses the kink of
+    max(-dV/dt, 0) with both valves open, where dz/dx0 jumps (no mode switch)."""
     beats: Run = request.getfixturevalue(f"{name}_reference")
     shot = run_scenario(name, show_progress=False, steady="shooting")
     assert shot.summary["steady_state_method"] == "shooting"
+    assert shot.summary["shooting_iterations"] <= 8
+    assert shot.summary["shooting_residual"] <= 1e-8
     for key in MAIN_INDICES:
         assert shot.summary[key] == pytest.approx(beats.summary[key], rel=5e-4), key
