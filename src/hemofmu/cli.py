@@ -258,8 +258,9 @@ def parser() -> argparse.ArgumentParser:
                      "CasADi IDAS with every event located")
     sim.add_argument("--steady", default="beats", choices=("beats", "shooting"),
                      help="beats: simulate beat after beat to periodic steady state; "
-                     "shooting: Newton shooting on the beat map (exact monodromy, Floquet "
-                     "multipliers in the summary), then 5 beats from it")
+                     "shooting: Newton shooting on the map over the common period of "
+                     "heart and pumps (exact monodromy, Floquet multipliers in the "
+                     "summary), then 5 beats from it (whole common periods)")
     sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE[UNIT]",
                      help="change a parameter (path, short name or unique suffix) or a "
                      "kernel solver setting; repeatable")

@@ -73,8 +73,11 @@ class Shooting:
     def summary(self) -> dict[str, float | int | list[float]]:
         """The shooting facts for summary.json."""
         largest = float(np.abs(self.multipliers[0])) if self.multipliers.size else 0.0
+        # periodic by the shooting residual; the few beats simulated after it are too few
+        # for the beat monitor to confirm a period of several beats
         return {
             "steady_state_method": "shooting",
+            "periodic_steady_state": self.residuals[-1] <= RESIDUAL_TOLERANCE,
             "shooting_iterations": self.iterations,
             "shooting_residual": self.residuals[-1],
             "shooting_period_beats": self.period_beats,
