@@ -212,16 +212,22 @@ def beat_derivatives(solver: ReferenceSolver, sens: Sensitivities, s: State, t_e
                      ) -> tuple[State, np.ndarray, np.ndarray]:
     """From s to t_end: the hybrid state there, the derivative matrix (continuing `total`,
     default the identity at s) and the quadratures of the integrands over [s.t, t_end];
-    each mode switch on the way is appended to `events` if given."""
+    each mode switch on the way is appended to `events` if given. The search for the next
+    event stops at each heart-beat end, as in a beat-by-beat run: over a period of K beats
+    it would otherwise integrate to t_end from every event."""
     total = sens.start() if total is None else total
     quadratures = np.zeros(sens.nq)
     while True:
-        end, event = next_event(solver, s, t_end, experiment.output_interval,
+        stop = min(t_end, next_beat_end(solver.dae, s.t, s.x, s.p))
+        end, event = next_event(solver, s, stop, experiment.output_interval,
                                 experiment.event_time_tolerance)
         total, increment = sens.segment(s, end.t - s.t, total)
         quadratures += increment
-        if not event:
+        if not event and t_end - end.t <= 1e-12:
             return end, total, quadratures
+        if not event:
+            s = end
+            continue
         after = settled(solver, end, end.p)
         if np.any(after.m != end.m):
             total, at_event = sens.jump(end, after, total)
