@@ -1,16 +1,21 @@
 """Periodic steady state by Newton shooting on the beat map of the reference solver.
 
-F(x0) = Phi_T(x0) - x0 = 0 for the state x0 at a beat start, T the heart period. Phi_T is
+F(x0) = Phi_T(x0) - x0 = 0 for the state x0 at a heart-beat start, T the common period of
+heart and asynchronous pumps (K heart beats, periodic.common_period_beats). Phi_T is
 the reference solver (CasADi IDAS, modes fixed between located events). Its Jacobian, the
 monodromy matrix M = dPhi_T/dx0, is exact: each event-free segment is differentiated by
 CasADi's forward sensitivities of the integrator (z made consistent by a differentiable
 rootfinder), and at each event the sensitivities jump by (f- - f+) dtau/dx0, with
-dtau/dx0 = -(dg/dx S) / (dg/dt) from the guard g that crossed (z eliminated).
+dtau/dx0 = -(dg/dx S) / (dg/dt) from the guard g that crossed (z eliminated). The
+algebraics and their sensitivities are left out of IDAS's error test: at a kink of the
+algebraic equations that is no mode (the ventricle's max(-dV/dt, 0), crossed without a
+valve event when a weak ventricle has both valves open) dz/dx0 jumps while dx/dx0 stays
+continuous, and with dz/dx0 error-tested IDAS cannot step across the jump.
 
 Total blood volume is conserved, so I - M is singular: the Newton step solves the bordered
 least-squares system [M - I; dV/dx] dx = -[F; V - blood_volume]. Phase states and
 accumulating states (`dae.x_periodic` False) are no unknowns: they are held at their
-beat-start values. v1 handles scenarios whose common heart-pump period is one beat.
+beat-start values (over K beats an asynchronous pump's phase advances by a whole number).
 """
 
 from __future__ import annotations
@@ -25,7 +30,12 @@ from hemofmu.model import Model
 from hemofmu.model.dae import Dae
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.master_loop import next_beat_end, run_loop
-from hemofmu.solve.periodic import common_period_beats, moving_states, phase_rates
+from hemofmu.solve.periodic import (
+    MAX_COMMON_BEATS,
+    common_period_beats,
+    moving_states,
+    phase_rates,
+)
 from hemofmu.solve.reference import (
     ReferenceSolver,
     ReferenceStepper,
@@ -53,6 +63,7 @@ class Shooting:
     monodromy: np.ndarray  # dPhi_T/dx0 over the unknowns (moving states)
     residuals: list[float]  # scaled residual before each Newton step, last one converged
     multipliers: np.ndarray  # Floquet multipliers without the trivial one, by modulus desc.
+    period_beats: int = 1  # heart beats in the period T (heart and pumps back in phase)
 
     @property
     def iterations(self) -> int:
@@ -62,13 +73,17 @@ class Shooting:
     def summary(self) -> dict[str, float | int | list[float]]:
         """The shooting facts for summary.json."""
         largest = float(np.abs(self.multipliers[0])) if self.multipliers.size else 0.0
+        # periodic by the shooting residual; the few beats simulated after it are too few
+        # for the beat monitor to confirm a period of several beats
         return {
             "steady_state_method": "shooting",
+            "periodic_steady_state": self.residuals[-1] <= RESIDUAL_TOLERANCE,
             "shooting_iterations": self.iterations,
             "shooting_residual": self.residuals[-1],
+            "shooting_period_beats": self.period_beats,
             "floquet_max_modulus": largest,
             "floquet_moduli": [float(v) for v in np.abs(self.multipliers)],
-            "perturbation_decay_beats": (math.log(1e-3) / math.log(largest)
+            "perturbation_decay_beats": (self.period_beats * math.log(1e-3) / math.log(largest)
                                          if 0.0 < largest < 1.0 else math.inf),
         }
 
@@ -104,7 +119,7 @@ class Sensitivities:
             problem["quad"] = ca.substitute(integrands, dae.t, start + tau * length) * length
         out = ca.integrator("idas_sens", "idas", problem, 0.0, [1.0], {
             "abstol": solver.atol, "reltol": solver.rtol, "max_num_steps": 100000,
-            "calc_ic": False, "step0": SENSITIVITY_STEP0,
+            "calc_ic": False, "step0": SENSITIVITY_STEP0, "suppress_algebraic": True,
             "disable_internal_warnings": True})(x0=x0, z0=z0, p=full)
         w = ca.vertcat(out["xf"], out["qf"]) if self.nq else out["xf"]
         # forward mode forced: with many parameters CasADi would pick IDAS's adjoint, which
@@ -197,16 +212,22 @@ def beat_derivatives(solver: ReferenceSolver, sens: Sensitivities, s: State, t_e
                      ) -> tuple[State, np.ndarray, np.ndarray]:
     """From s to t_end: the hybrid state there, the derivative matrix (continuing `total`,
     default the identity at s) and the quadratures of the integrands over [s.t, t_end];
-    each mode switch on the way is appended to `events` if given."""
+    each mode switch on the way is appended to `events` if given. The search for the next
+    event stops at each heart-beat end, as in a beat-by-beat run: over a period of K beats
+    it would otherwise integrate to t_end from every event."""
     total = sens.start() if total is None else total
     quadratures = np.zeros(sens.nq)
     while True:
-        end, event = next_event(solver, s, t_end, experiment.output_interval,
+        stop = min(t_end, next_beat_end(solver.dae, s.t, s.x, s.p))
+        end, event = next_event(solver, s, stop, experiment.output_interval,
                                 experiment.event_time_tolerance)
         total, increment = sens.segment(s, end.t - s.t, total)
         quadratures += increment
-        if not event:
+        if not event and t_end - end.t <= 1e-12:
             return end, total, quadratures
+        if not event:
+            s = end
+            continue
         after = settled(solver, end, end.p)
         if np.any(after.m != end.m):
             total, at_event = sens.jump(end, after, total)
@@ -247,6 +268,23 @@ def simulate_beats(model: Model, solver: ReferenceSolver, s: State, beats: int,
     outcome = run_loop(model.dae, s.p, stepper, t_end, False,
                        (experiment.periodic_tolerance, experiment.min_beats), (), None)
     return stepper, to_result(model.dae, stepper.trace, outcome, stepper.located)
+
+
+def period_beats(model: Model, p: np.ndarray) -> int:
+    """K: the heart beats after which heart and asynchronous pumps are back in phase;
+    SimulationError when that takes more than MAX_COMMON_BEATS (quasi-periodic run)."""
+    beats = common_period_beats(model.dae, p)
+    if beats is None:
+        raise SimulationError(f"{model.scenario.name}: heart and pump come back in phase only "
+                              f"after more than {MAX_COMMON_BEATS} beats (quasi-periodic); "
+                              "no periodic steady state to shoot for")
+    return beats
+
+
+def period_end(dae: Dae, s: State, beats: int) -> float:
+    """Time (s) of the heart-beat start `beats` beats after the beat that s is in."""
+    rate = phase_rates(dae, s.p)[dae.heart_phase]
+    return next_beat_end(dae, s.t, s.x, s.p) + (beats - 1) / rate
 
 
 def scaled_residual(x: np.ndarray, x_next: np.ndarray) -> float:
@@ -306,16 +344,15 @@ def shoot(model: Model, experiment: Experiment | None = None,
           warmup_beats: int = WARMUP_BEATS,
           start: State | None = None) -> tuple[Shooting, ReferenceSolver]:
     """Newton shooting to periodic steady state from the state after `warmup_beats` beats
-    (or from the beat-start state `start`, e.g. the steady state of nearby parameters).
+    (or from the beat-start state `start`, e.g. the steady state of nearby parameters),
+    over the common period of heart and pumps (K heart beats from a heart-beat start).
 
     The scenario's events are applied from the start (the steady state is that of the final
     parameters). Raises SimulationError when Newton does not converge in MAX_ITERATIONS.
     """
     experiment = experiment or Experiment(duration=math.inf)
     dae, p = model.dae, final_parameters(model)
-    if common_period_beats(dae, p) != 1:
-        raise SimulationError(f"{model.scenario.name}: shooting handles only a common "
-                              "heart-pump period of 1 beat")
+    beats = period_beats(model, p)
     solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)
     sens = Sensitivities(solver)
     if start is None:
@@ -327,7 +364,7 @@ def shoot(model: Model, experiment: Experiment | None = None,
     moving, volume = moving_states(dae), VolumeConstraint(dae, p)
     residuals: list[float] = []
     for iteration in range(MAX_ITERATIONS + 1):
-        end, total = beat_map(solver, sens, s, next_beat_end(dae, s.t, s.x, s.p), experiment)
+        end, total = beat_map(solver, sens, s, period_end(dae, s, beats), experiment)
         x = s.x.copy()
         gap, grad = volume(x)
         # the volume gap counts too: a periodic start (steady state of other parameters)
@@ -336,7 +373,8 @@ def shoot(model: Model, experiment: Experiment | None = None,
                              abs(gap) / max(volume.target, 1.0)))
         monodromy = total[np.ix_(moving, moving)]
         if residuals[-1] <= RESIDUAL_TOLERANCE:
-            return Shooting(s, monodromy, residuals, floquet_multipliers(monodromy)), solver
+            return Shooting(s, monodromy, residuals, floquet_multipliers(monodromy),
+                            beats), solver
         if iteration == MAX_ITERATIONS:
             break
         x[moving] += newton_step(monodromy, (end.x - s.x)[moving], gap, grad[moving],
@@ -351,7 +389,7 @@ def shoot(model: Model, experiment: Experiment | None = None,
 class SteadyStateSensitivity:
     """Derivatives of the periodic steady state w.r.t. k parameter directions."""
 
-    period: float  # s, the beat
+    period: float  # s, the common period of heart and pumps (K beats)
     d_period: np.ndarray  # dT/dp (k)
     quadratures: np.ndarray  # integrals of the integrands over the beat (nq)
     d_quadratures: np.ndarray  # their total derivatives (nq x k), steady-state shift included
@@ -360,7 +398,8 @@ class SteadyStateSensitivity:
 
 
 def period_gradient(dae: Dae, p: np.ndarray, period: float) -> np.ndarray:
-    """dT/dp of the heart period T = 1/rate (s per parameter unit), from the phase rate."""
+    """dT/dp of the period T = K/rate of K heart beats (s per parameter unit), from the
+    heart's phase rate."""
     rates = dae.f_phase_rates(dae.p)[dae.phase_names.index(dae.heart_phase)]
     gradient = ca.Function("rate_gradient", [dae.p], [ca.jacobian(rates, dae.p)])(p)
     rate = phase_rates(dae, p)[dae.heart_phase]
@@ -370,10 +409,10 @@ def period_gradient(dae: Dae, p: np.ndarray, period: float) -> np.ndarray:
 def steady_state_sensitivity(model: Model, found: Shooting, solver: ReferenceSolver,
                              sens: Sensitivities, experiment: Experiment
                              ) -> SteadyStateSensitivity:
-    """One beat from the converged state with parameter sensitivities; the shift of the
+    """One period from the converged state with parameter sensitivities; the shift of the
     steady state from the bordered system [M - I; dV/dx] dx0 = -[dPhi/dp; dV/dp]."""
     dae, s, nx = model.dae, found.state, sens.nx
-    t_end = next_beat_end(dae, s.t, s.x, s.p)
+    t_end = period_end(dae, s, found.period_beats)
     period = t_end - s.t
     d_period = period_gradient(dae, s.p, period) @ sens.directions
     events: list[EventDerivative] = []
@@ -395,9 +434,10 @@ def steady_state_sensitivity(model: Model, found: Shooting, solver: ReferenceSol
 
 
 def shooting_run(model: Model, beats: int = WARMUP_BEATS) -> tuple[Result, dict]:
-    """Shoot to periodic steady state, then simulate `beats` beats from it (reference
-    solver): the Result and the shooting facts for the summary."""
+    """Shoot to periodic steady state, then simulate `beats` beats from it (rounded up to
+    whole common periods; reference solver): the Result and the shooting facts."""
     experiment = Experiment(duration=math.inf)
     found, solver = shoot(model, experiment)
+    beats = -(-beats // found.period_beats) * found.period_beats
     _, result = simulate_beats(model, solver, found.state, beats, experiment)
     return result, found.summary()
