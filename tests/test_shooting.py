@@ -55,10 +55,14 @@ def test_monodromy_matches_central_differences() -> None:
     assert relative.max() < 2e-4, relative.max()
 
 
-@pytest.mark.parametrize("name", ["normal", "lhf"])
-def test_shooting_converges_with_stable_multipliers(name: str) -> None:
-    """At most 8 Newton steps to a scaled residual of 1e-8; all multipliers inside |mu| < 1."""
+@pytest.mark.parametrize(("name", "period_beats"), [
+    ("normal", 1), ("lhf", 1), pytest.param("lvad", 15, marks=pytest.mark.slow)])
+def test_shooting_converges_with_stable_multipliers(name: str, period_beats: int) -> None:
+    """At most 8 Newton steps to a scaled residual of 1e-8; all multipliers inside |mu| < 1.
+    lvad: a 70 bpm pump against a 75 bpm heart, back in phase after 15 heart beats (about
+    60 s on this machine, slow tier)."""
     found, _ = shoot(load_model(name))
+    assert found.period_beats == period_beats
     assert found.iterations <= 8
     assert found.residuals[-1] <= 1e-8
     assert np.abs(found.multipliers).max() < 1.0
