@@ -5,8 +5,8 @@ the kernel of `lvad`, the same loop with the POLVAD; the kernels at their defaul
 2 ms steps and with error control on (steps 1e-5 to 10 ms), with their solver counters), each
 the median of several repeats (min and max reported, so the noise of a shared machine is
 visible), plus the ratios between them, the FMU build time and the memory of one instance,
-and the accuracy of both kernel settings against IDAS at rtol 1e-9 (beat indices, states at
-a beat start).
+and the accuracy of both kernel settings against IDAS at rtol 1e-9 (beat indices on a
+0.25 ms output grid and on the default 2 ms one, states at a beat start).
 
     python benchmarks/bench_speed.py [--out benchmarks/results] [--repeats 5]
 """
@@ -31,17 +31,19 @@ from fmpy import simulate_fmu
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import kernel_of, scenario_spec
-from hemofmu.fmu.scenario_run import run_scenario
 from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.simulate import simulate_fmu as simulate_kernel
 from hemofmu.model import load_model
 from hemofmu.output.locked import NOT_LOCKED
 from hemofmu.solve.experiment import Experiment
+from hemofmu.solve.indices import summarize
 from hemofmu.solve.reference import simulate
 
 SVZEROD_CASES = Path(__file__).resolve().parents[2] / "shared" / "data" / "svzerod"
 SIMULATED = 60.0  # s of the normal scenario per timing
 ADAPTIVE = {"solver.step_min": 1e-5, "solver.step_max": 1e-2}
 ACCURACY_SECONDS = 8.0  # 10 beats at 75 bpm: ends on a beat start
+FINE_GRID = 2.5e-4  # s: the output grid on which kernel and IDAS indices are compared
 COUNTERS = ("solver.steps", "solver.newton_iterations", "solver.factorizations",
             "solver.mode_switches")
 
@@ -120,26 +122,42 @@ def svzerod_job(case: str, points_per_cycle: int) -> Job:
     return lambda: stopwatch(work)
 
 
-def index_deviation(name: str, settings: dict[str, float]) -> dict[str, float | str]:
-    """Largest relative deviation of the kernel's beat indices (last beat of
-    ACCURACY_SECONDS s of scenario `name`) from the IDAS reference's at rtol 1e-9."""
-    items = tuple(f"{key}={value}" for key, value in settings.items())
-    kernel = run_scenario(name, ACCURACY_SECONDS, show_progress=False, solver="kernel",
-                          settings=items).summary
-    reference = run_scenario(name, ACCURACY_SECONDS, show_progress=False,
-                             solver="reference").summary
+def worst_deviation(found: dict, expected: dict) -> tuple[float, str, dict[str, float]]:
+    """Largest relative deviation of the beat indices `found` from `expected`, its index,
+    and the absolute differences of the blood-volume drifts (near 0, compared absolutely)."""
     worst, where, drift = 0.0, "", {}
-    for key, expected in reference.items():
-        if key in NOT_LOCKED or isinstance(expected, bool | str):
+    for key, value in expected.items():
+        if key in NOT_LOCKED or isinstance(value, bool | str):
             continue
-        if key.endswith("_drift_ml"):  # conservation check near 0: compared absolutely
-            drift[key] = abs(kernel[key] - expected)
+        if key.endswith("_drift_ml"):
+            drift[key] = abs(found[key] - value)
             continue
-        deviation = abs(kernel[key] - expected) / max(abs(expected), 1e-12)
+        deviation = abs(found[key] - value) / max(abs(value), 1e-12)
         if deviation > worst:
             worst, where = deviation, key
-    return {"max_relative_index_deviation": worst, "at": where,
-            "drift_difference_ml": drift}
+    return worst, where, drift
+
+
+def index_deviation(name: str, settings: dict[str, float]) -> dict[str, float | str]:
+    """Largest relative deviation of the kernel's beat indices (last beat of
+    ACCURACY_SECONDS s of scenario `name`) from the IDAS reference's at rtol 1e-9, both on
+    the same fine output grid (FINE_GRID), and on the default 2 ms grid. The grid indices
+    (means by the trapezoid rule, extrema, the diastolic share) carry the grid's sampling
+    error, and the reference's output also holds its located event instants, the kernel's
+    (communication points) does not; so the fine grid measures the solver, the default
+    grid what a default run reports."""
+    model = load_model(name)
+    report: dict[str, float | str] = {}
+    for label, interval in (("", FINE_GRID), ("_default_grid", Experiment.output_interval)):
+        experiment = Experiment(duration=ACCURACY_SECONDS, until_periodic=False,
+                                output_interval=interval)
+        kernel = summarize(simulate_kernel(model, kernel_of(model), experiment, None, settings),
+                           model.dae.index_groups)
+        reference = summarize(simulate(model, experiment), model.dae.index_groups)
+        worst, where, drift = worst_deviation(kernel, reference)
+        report |= {f"max_relative_index_deviation{label}": worst, f"at{label}": where,
+                   f"drift_difference_ml{label}": drift}
+    return report
 
 
 def beat_start_error(name: str, settings: dict[str, float]) -> float:
