@@ -39,7 +39,9 @@ from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
 from hemofmu.solve.reference import simulate
 
-SVZEROD_CASES = Path(__file__).resolve().parents[2] / "shared" / "data" / "svzerod"
+# svZeroDSolver's two closed-loop test cases (BSD licence beside them), kept in the repository
+# so that every clone times them
+SVZEROD_CASES = Path(__file__).resolve().parent / "svzerod_cases"
 SIMULATED = 60.0  # s of the normal scenario per timing
 ADAPTIVE = {"solver.step_min": 1e-5, "solver.step_max": 1e-2}
 ACCURACY_SECONDS = 8.0  # 10 beats at 75 bpm: ends on a beat start
