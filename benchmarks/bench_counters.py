@@ -28,6 +28,7 @@ from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.fmu.simulate import parameter_values
 from hemofmu.model import load_model
+from hemofmu.output.files import json_writer, write_outputs
 
 SCENARIOS = ("normal", "lhf", "rhf", "cso", "lvad", "lvad_counter", "rvad", "bivad")
 COUNTED = 20.0  # s simulated per scenario
@@ -97,9 +98,7 @@ def main() -> int:
     worse, better = compare(current, baseline)
     report = {"simulated_seconds": COUNTED, "tolerance": TOLERANCE, "counters": current,
               "regressions": worse, "improvements": better, "wall_clock": wall_clock()}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_counters.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_outputs(Path(args.out), {"bench_counters.json": json_writer(report)})
     print(json.dumps(report["wall_clock"], indent=2))
     for line in better:
         print(f"better than the baseline, update it (--write-baseline): {line}")

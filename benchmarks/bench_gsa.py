@@ -22,6 +22,7 @@ from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.fmu.simulate import parameter_values
 from hemofmu.model import load_model
+from hemofmu.output.files import json_writer, write_outputs
 from hemofmu.studies.choices import DEFAULT_INDICES
 from hemofmu.studies.engine import Job, dask_client, run_design
 from hemofmu.studies.evaluate import run_sample
@@ -82,9 +83,7 @@ def main() -> None:
         results["dask_1_workers"]["total_s"] / serial_s - 1.0)
     results["speedup_2_vs_1_workers"] = (results["dask_1_workers"]["run_s"]
                                          / results["dask_2_workers"]["run_s"])
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_gsa.json").write_text(json.dumps(results, indent=2))
+    write_outputs(Path(args.out), {"bench_gsa.json": json_writer(results)})
     print(json.dumps(results, indent=2))
 
 

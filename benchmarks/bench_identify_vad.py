@@ -10,6 +10,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from hemofmu.output.files import json_writer, write_outputs
 from hemofmu.vad.experiment import mean_scores, run_experiment
 from hemofmu.vad.figures import write_figures
 
@@ -32,9 +33,7 @@ def main() -> None:
               "within_target": seconds < TARGET_SECONDS,
               "verification_fit_percent": {method: mean_scores(run, method, "verification")[
                   "fit_percent"] for method in run["scores"]}}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_identify_vad.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_outputs(Path(args.out), {"bench_identify_vad.json": json_writer(report)})
     print(json.dumps(report, indent=2))
 
 

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from hemofmu.model import Model, load_model
+from hemofmu.output.files import json_writer, write_outputs
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
 from hemofmu.solve.periodic import moving_states
@@ -110,9 +111,7 @@ def main() -> None:
     parser.add_argument("--out", default="benchmarks/results")
     args = parser.parse_args()
     report = {name: measure(name) for name in args.scenarios}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_shooting.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_outputs(Path(args.out), {"bench_shooting.json": json_writer(report)})
     print(json.dumps({name: {k: v for k, v in entry.items() if not k.startswith("indices_")}
                       for name, entry in report.items()}, indent=2))
 

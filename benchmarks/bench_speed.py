@@ -34,6 +34,7 @@ from hemofmu.fmu.kernel import kernel_of, scenario_spec
 from hemofmu.fmu.simulate import parameter_values
 from hemofmu.fmu.simulate import simulate_fmu as simulate_kernel
 from hemofmu.model import load_model
+from hemofmu.output.files import json_writer, write_outputs
 from hemofmu.output.locked import NOT_LOCKED
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
@@ -250,9 +251,7 @@ def main() -> None:
               "accuracy_against_idas_rtol_1e-9": {"simulated_seconds": ACCURACY_SECONDS,
                                                   **errors},
               "memory": memory}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_speed.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_outputs(Path(args.out), {"bench_speed.json": json_writer(report)})
     print(json.dumps(report, indent=2))
 
 
