@@ -17,6 +17,8 @@ import numpy as np
 
 from hemofmu.codegen.kernel import RADAU_C, generate_kernel, kernel_functions
 from hemofmu.codegen.render import model_description, model_header
+from hemofmu.codegen.stage_lu import stage_lu
+from hemofmu.codegen.stage_lu_c import stage_lu_header, stage_lu_source
 from hemofmu.codegen.variables import variable_table
 from hemofmu.errors import InputError
 from hemofmu.model.dae import Dae
@@ -72,6 +74,10 @@ def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
                                                     spec.fmi_types, RADAU_C,
                                                     spec.dae.constraint_messages,
                                                     spec.dae.z_names))
+    stage_jac = next(f for f in functions if f.name() == "hm_stage_jac")
+    lu = stage_lu(stage_jac.sparsity_out(0), len(RADAU_C))
+    (folder / "hm_stage_lu.h").write_text(stage_lu_header(lu))
+    (folder / "hm_stage_lu.c").write_text(stage_lu_source(lu))
     for source in RUNTIME.iterdir():
         shutil.copy(source, folder / source.name)
     for header in FMI_HEADERS:

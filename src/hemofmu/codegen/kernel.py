@@ -12,7 +12,7 @@ IIA step and event location on top of them.
     hm_output(t, x, z, u, p, m, d)    -> y
     hm_latch(t, x, z, u, p, m, d, m_prev) -> d after an event from modes m_prev to m
     hm_stage(w, t0, h, x0, u, p, m)   -> R: the 2-stage Radau IIA equations in w
-    hm_stage_jac(same)                -> dR/dw (dense, column-major)
+    hm_stage_jac(same)                -> dR/dw (sparse: its structural nonzeros, by column)
     hm_sens(t, x, z, u, p, m, d)      -> d[y; ode]/d[x; u] with z eliminated (dense)
 """
 
@@ -50,7 +50,7 @@ def stage_functions(dae: Dae) -> tuple[ca.Function, ca.Function]:
     names = ["w", "t0", "h", "x0", "u", "p", "m"]
     inputs = [w, t0, h, x0, dae.u, dae.p, dae.m]
     return (ca.Function("hm_stage", inputs, [r], names, ["r"]),
-            ca.Function("hm_stage_jac", inputs, [ca.densify(ca.jacobian(r, w))], names, ["J"]))
+            ca.Function("hm_stage_jac", inputs, [ca.jacobian(r, w)], names, ["J"]))
 
 
 def sensitivity_function(dae: Dae) -> ca.Function:

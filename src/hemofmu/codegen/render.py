@@ -71,7 +71,8 @@ def model_description(table: list[FmiVariable], identifier: str, guid: str, desc
     return "\n".join(lines)
 
 
-def _c_array(ctype: str, name: str, values: list[str]) -> str:
+def c_array(ctype: str, name: str, values: list[str]) -> str:
+    """A static const C array definition (one 0 if empty)."""
     body = ", ".join(values) if values else "0"
     return f"static const {ctype} {name}[] = {{{body}}};"
 
@@ -120,16 +121,16 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
               f"#define HM_STEP_MAX_START {solver['solver.step_max'].start!r}",
               f"#define HM_TOL_START {solver['solver.tolerance'].start!r}",
               f"#define HM_ERR_TOL_START {solver['solver.error_tolerance'].start!r}",
-              _c_array("double", "HM_P_START", [_c_double(v.start) for v in params]),
-              _c_array("double", "HM_P_MAX", [_c_double(v.maximum) for v in params]),
-              _c_array("double", "HM_P_MIN", [_c_double(v.minimum) for v in params]),
-              _c_array("int", "HM_P_POSITIVE", [str(int(v.positive)) for v in params]),
-              _c_array("int", "HM_P_TUNABLE", [str(int(v.variability == "tunable"))
+              c_array("double", "HM_P_START", [_c_double(v.start) for v in params]),
+              c_array("double", "HM_P_MAX", [_c_double(v.maximum) for v in params]),
+              c_array("double", "HM_P_MIN", [_c_double(v.minimum) for v in params]),
+              c_array("int", "HM_P_POSITIVE", [str(int(v.positive)) for v in params]),
+              c_array("int", "HM_P_TUNABLE", [str(int(v.variability == "tunable"))
                                                 for v in params]),
-              _c_array("double", "HM_U_START", [_c_double(v.start) for v in inputs]),
-              _c_array("char *const", "HM_VR_NAMES", names),
+              c_array("double", "HM_U_START", [_c_double(v.start) for v in inputs]),
+              c_array("char *const", "HM_VR_NAMES", names),
               f"#define HM_NCONSTRAINT {len(constraints)}",
-              _c_array("char *const", "HM_CONSTRAINT_MSGS",
+              c_array("char *const", "HM_CONSTRAINT_MSGS",
                        ['"' + m.replace('"', "'") + '"' for m in constraints]),
               "#endif", ""]
     return "\n".join(lines)

@@ -35,6 +35,7 @@ typedef struct {
     double last_good_t;   /* fmi2LastSuccessfulTime */
     int dirty;            /* parameters/inputs/states changed: re-solve z and the modes */
     int lu_valid;         /* cached stage-Jacobian factorisation usable */
+    int lu_static;        /* ... and on the static pattern (else partial pivoting) */
     double lu_h;
     double contraction;   /* the last stage Newton's contraction rate (error control) */
     double event_level[HM_ARR(HM_NM)];  /* error control: the step level proposed after the
@@ -71,7 +72,7 @@ typedef struct {
     long long int iw[HM_ARR(HM_SZ_IW)];
     double w[HM_ARR(HM_SZ_W)];
     double stage_w[HM_NW], stage_r[HM_NW];
-    double lu_work[HM_NW * HM_NW];  /* the stage matrix being factorised (dense) */
+    double lu_work[HM_NW * HM_NW];  /* the stage matrix for partial pivoting (dense) */
     double slope[HM_ARR(HM_NX)];  /* x'(t) at the start of the step being solved */
     double sens[HM_ARR(HM_NS_ROWS * HM_NS_COLS)];
     double y[HM_ARR(HM_NY)];

@@ -14,6 +14,7 @@
 #include <string.h>
 
 #include "hm_runtime.h"
+#include "hm_stage_lu.h"
 
 #define MAX_NEWTON 10
 #define MAX_HALVINGS 12
@@ -199,6 +200,7 @@ int hm_initialize(hm_instance *inst) {
     hm_start(inst->arg, inst->res, inst->iw, inst->w, 0);
     for (int i = 0; i < HM_NM; i++) d->m[i] = 0.0;
     d->lu_valid = 0;
+    d->lu_static = 0;
     d->prev_valid = 0;
     d->contraction = 1.0;
     for (int i = 0; i < HM_NM; i++) d->event_level[i] = 0.0;
@@ -221,37 +223,45 @@ int hm_refresh(hm_instance *inst) {
 }
 
 /* ---- one Radau IIA step of length h from d->(t, x, z); stages into inst->stage_w ---- */
+
+/* The stage Jacobian is factorised in the interleaved order: unknown i of stage k (entry
+ * k (nx + nz) + i of a stage vector) at row and column HM_NSTAGE i + k, so that the stages
+ * of one unknown sit side by side and the matrix is made of HM_NSTAGE x HM_NSTAGE blocks on
+ * the pattern of the DAE's Jacobian (in the stage order it filled in 2.6x its nonzeros), its
+ * rows then brought to a structurally nonzero diagonal (HM_SLU_SWAPS). With pivots on that
+ * diagonal the structure of the factors is the same for every mode and value, and the
+ * generated hm_slu_factor / hm_slu_solve (codegen/stage_lu.py, stage_lu_c.py) are
+ * straight-line code over it: `normal`'s 40 x 40 matrix takes 1268 multiply-adds to
+ * factorise and 453 to solve. When a diagonal pivot is too small for threshold pivoting,
+ * the matrix goes to the partial-pivoting LU above. Either choice depends on the matrix
+ * only, not on the history, so a restored FMU state continues bit for bit. */
 static lu_pattern stage_pattern(hm_data *d) {
     lu_pattern pat = {d->l_start, d->l_row, d->u_start, d->u_row, d->l_val, d->u_val,
                       d->inv_diag};
     return pat;
 }
 
-/* Unknown i of stage k (entry k (nx + nz) + i of a stage vector) is row and column
- * interleaved(k, i) = HM_NSTAGE i + k of the factorised matrix: the stages of one unknown side by side. The
- * stage Jacobian is then made of HM_NSTAGE x HM_NSTAGE blocks on the pattern of the DAE's
- * Jacobian and is eliminated with about the fill of that one; in the stage order it filled
- * in 2.6x its nonzeros. A symmetric permutation: the solution is the same. */
-static int interleaved(int stage, int unknown) {
-    return HM_NSTAGE * unknown + stage;
-}
+typedef char hm_static_lu_fits[HM_SLU_NNZ_L <= HM_LU_OFF_DIAG &&
+                               HM_SLU_NNZ_U <= HM_LU_OFF_DIAG ? 1 : -1];
 
 static int factor_stage_jacobian(hm_instance *inst, double h) {
     hm_data *d = &inst->d;
-    double jac[HM_NW * HM_NW];
+    double jac[HM_SLU_NNZ_A];
     inst->arg[0] = inst->stage_w; inst->arg[1] = &d->t; inst->arg[2] = &h; inst->arg[3] = d->x;
     inst->arg[4] = d->u; inst->arg[5] = d->p; inst->arg[6] = d->m;
     inst->res[0] = jac;
     hm_stage_jac(inst->arg, inst->res, inst->iw, inst->w, 0);
-    const int n = HM_NX + HM_NZ;
-    for (int kj = 0; kj < HM_NSTAGE; kj++)
-        for (int j = 0; j < n; j++)
-            for (int ki = 0; ki < HM_NSTAGE; ki++)
-                for (int i = 0; i < n; i++)
-                    inst->lu_work[interleaved(ki, i) + interleaved(kj, j) * HM_NW] =
-                        jac[ki * n + i + (kj * n + j) * HM_NW];
     d->counters[HM_STAT_FACTORIZATIONS] += 1.0;
-    d->lu_valid = lu_factor(HM_NW, inst->lu_work, d->piv, stage_pattern(d)) == HM_OK;
+    d->lu_static = hm_slu_factor(jac, d->l_val, d->u_val, d->inv_diag) == 0;
+    if (d->lu_static) {
+        d->lu_valid = 1;
+    } else {
+        memset(inst->lu_work, 0, sizeof inst->lu_work);
+        for (int k = 0; k < HM_NW; k++)
+            for (int q = HM_SLU_A_START[k]; q < HM_SLU_A_START[k + 1]; q++)
+                inst->lu_work[HM_SLU_A_ROW[q] + k * HM_NW] = jac[HM_SLU_A_SOURCE[q]];
+        d->lu_valid = lu_factor(HM_NW, inst->lu_work, d->piv, stage_pattern(d)) == HM_OK;
+    }
     d->lu_h = h;
     memcpy(d->lu_m, d->m, sizeof d->lu_m);
     return d->lu_valid ? HM_OK : HM_FAIL;
@@ -262,10 +272,15 @@ static void stage_solve(hm_data *d, double *v) {
     const int n = HM_NX + HM_NZ;
     double b[HM_NW];
     for (int k = 0; k < HM_NSTAGE; k++)
-        for (int i = 0; i < n; i++) b[interleaved(k, i)] = v[k * n + i];
-    lu_solve(HM_NW, d->piv, stage_pattern(d), b);
+        for (int i = 0; i < n; i++) b[HM_NSTAGE * i + k] = v[k * n + i];
+    for (int k = 0; k < HM_NW; k++) {  /* the static row order */
+        int p = HM_SLU_SWAPS[k];
+        if (p != k) { double tmp = b[k]; b[k] = b[p]; b[p] = tmp; }
+    }
+    if (d->lu_static) hm_slu_solve(d->l_val, d->u_val, d->inv_diag, b);
+    else lu_solve(HM_NW, d->piv, stage_pattern(d), b);
     for (int k = 0; k < HM_NSTAGE; k++)
-        for (int i = 0; i < n; i++) v[k * n + i] = b[interleaved(k, i)];
+        for (int i = 0; i < n; i++) v[k * n + i] = b[HM_NSTAGE * i + k];
 }
 
 /* simplified Newton keeps a factorisation made for a step within 20 % of this one (it then
