@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from hemofmu.codegen.kernel import RADAU_C, kernel_functions
-from hemofmu.codegen.stage_lu import StageLu, interleaved_order, stage_lu
+from hemofmu.codegen.stage_lu import StageLu, stage_lu
 from hemofmu.codegen.stage_lu_c import stage_lu_header, stage_lu_source
 from hemofmu.model import load_model
 
@@ -42,44 +42,33 @@ def doubles(values: np.ndarray) -> ctypes.Array:
     return (ctypes.c_double * len(values))(*values)
 
 
-def static_order(lu: StageLu, vector: np.ndarray) -> np.ndarray:
-    """A stage-ordered vector in the factorised matrix's row order (interleaved, swapped)."""
-    out = vector[interleaved_order(lu.size // len(RADAU_C), len(RADAU_C))]
-    for k, p in enumerate(lu.swaps):
-        out[[k, p]] = out[[p, k]]
-    return out
-
-
 def factor_and_solve(compiled: ctypes.CDLL, lu: StageLu, values: np.ndarray,
                      rhs: np.ndarray) -> tuple[int, np.ndarray]:
     """hm_slu_factor's status and hm_slu_solve's solution (in the stage order)."""
     l_val, u_val = doubles(np.zeros(len(lu.l_row) or 1)), doubles(np.zeros(len(lu.u_row) or 1))
     diag = doubles(np.zeros(lu.size))
     status = compiled.hm_slu_factor(doubles(values), l_val, u_val, diag)
-    b = doubles(static_order(lu, rhs))
+    b = doubles(rhs[lu.gather])
     compiled.hm_slu_solve(l_val, u_val, diag, b)
     solution = np.empty(lu.size)
-    solution[interleaved_order(lu.size // len(RADAU_C), len(RADAU_C))] = np.array(b[:])
+    solution[lu.scatter] = np.array(b[:])
     return status, solution
 
 
 def stage_matrix(pattern: ca.Sparsity, lu: StageLu, factorised: np.ndarray) -> np.ndarray:
-    """CasADi's nonzeros of the stage-ordered matrix whose factorised form (rows in the static
-    order, columns interleaved) is `factorised`."""
-    order = interleaved_order(lu.size // len(RADAU_C), len(RADAU_C))
-    rows = static_order(lu, np.arange(lu.size))
+    """CasADi's nonzeros of the stage-ordered matrix whose factorised form (rows and columns
+    in the factorised order) is `factorised`."""
     matrix = np.zeros((lu.size, lu.size))
-    matrix[np.ix_(rows, order)] = factorised
+    matrix[np.ix_(lu.gather, lu.scatter)] = factorised
     return np.array(ca.project(ca.DM(matrix), pattern).nonzeros())
 
 
 def test_row_order_has_a_structurally_nonzero_diagonal(pattern: ca.Sparsity, lu: StageLu) -> None:
     dense = np.array(ca.DM(pattern, 1.0).full())
-    order = interleaved_order(lu.size // len(RADAU_C), len(RADAU_C))
-    rows = static_order(lu, np.arange(lu.size))
-    assert all(dense[r, c] for r, c in zip(rows, order, strict=True))
-    # the states keep their rows; only the algebraic equations (3 per stage) move
-    moved = sum(1 for k, p in enumerate(lu.swaps) if p != k)
+    assert sorted(lu.gather) == sorted(lu.scatter) == list(range(lu.size))
+    assert all(dense[r, c] for r, c in zip(lu.gather, lu.scatter, strict=True))
+    # each state keeps its own equation; only the algebraic equations (3 per stage) move
+    moved = sum(1 for r, c in zip(lu.gather, lu.scatter, strict=True) if r != c)
     assert 0 < moved <= 2 * 3
 
 
@@ -99,9 +88,7 @@ def test_a_small_diagonal_pivot_is_rejected(pattern: ca.Sparsity, lu: StageLu,
                                             compiled: ctypes.CDLL) -> None:
     """Identity but for column and row k (ones on the pattern, right of and under the
     diagonal) with a pivot of 1e-9: column k is the first to see it, and rejects it."""
-    order = interleaved_order(lu.size // len(RADAU_C), len(RADAU_C))
-    rows = static_order(lu, np.arange(lu.size))
-    full = np.array(ca.DM(pattern, 1.0).full())[np.ix_(rows, order)] != 0  # factorised order
+    full = np.array(ca.DM(pattern, 1.0).full())[np.ix_(lu.gather, lu.scatter)] != 0
     k = next(k for k in range(lu.size) if full[k + 1:, k].any() and full[k, k + 1:].any())
     factorised = np.eye(lu.size)
     factorised[k + 1:, k] = full[k + 1:, k]

@@ -3,12 +3,14 @@
 The runtime factorises the Radau IIA stage Jacobian dR/dw tens of times per simulated second
 (after every valve event and step change). Its sparsity is structural: CasADi's pattern holds
 both branches of every switched equation, so one pattern covers every mode. Computed here
-once per model, in the runtime's interleaved order (unknown i of stage k at row and column
-HM_NSTAGE i + k):
+once per model:
 
 - a row order with a structurally nonzero diagonal that keeps every diagonal entry it can
-  (a minimum-cost assignment; the algebraic equations are not written in the order of their
-  unknowns, so their rows move),
+  (a minimum-cost assignment on the interleaved order, unknown i of stage k at HM_NSTAGE i + k;
+  the algebraic equations are not written in the order of their unknowns, so their rows move),
+- a minimum-degree order of rows and columns together (the diagonal stays): 399 nonzeros in
+  `normal`'s factors, 453 in the interleaved order, 719 stage by stage; `lvad` 495, 641, 1136;
+  `bivad` 582, 841, 1641,
 - the structure of L and U for pivots on that diagonal (symbolic elimination), which holds
   the factors of every numerical matrix on the pattern,
 - where each nonzero of CasADi's column-compressed output goes.
@@ -32,11 +34,12 @@ STRUCTURAL_ZERO_COST = 1e6  # an assignment never picks a structural zero while 
 
 @dataclass(frozen=True)
 class StageLu:
-    """Pivot order and factor structure of one stage Jacobian (all in the interleaved,
-    row-permuted order; lists of C indices)."""
+    """Pivot order and factor structure of one stage Jacobian (lists of C indices; rows
+    and columns in the factorised order)."""
 
     size: int
-    swaps: list[int]  # LAPACK-style row interchanges: row k swapped with row swaps[k]
+    gather: list[int]  # row k of the factorised matrix is equation gather[k] of hm_stage's
+    scatter: list[int]  # column k is unknown scatter[k] of w
     a_start: list[int]  # column k of the permuted matrix: entries a_start[k]..a_start[k+1]
     a_source: list[int]  # ... the index of each in CasADi's nonzeros
     a_row: list[int]  # ... and its row
@@ -69,19 +72,6 @@ def diagonal_rows(pattern: np.ndarray) -> list[int]:
     return row_of
 
 
-def permutation_swaps(row_of: list[int]) -> list[int]:
-    """The row interchanges (applied in order k = 0, 1, ...) that bring row row_of[k] to k."""
-    current = list(range(len(row_of)))  # current[k]: original row now at position k
-    where = list(range(len(row_of)))  # where[r]: position of original row r
-    swaps = []
-    for k, wanted in enumerate(row_of):
-        p = where[wanted]
-        swaps.append(p)
-        current[k], current[p] = current[p], current[k]
-        where[current[k]], where[current[p]] = k, p
-    return swaps
-
-
 def symbolic_factors(pattern: np.ndarray) -> tuple[list[list[int]], list[list[int]]]:
     """Rows of L below and of U above the diagonal, per column, of a pattern eliminated
     with diagonal pivots."""
@@ -104,27 +94,50 @@ def compressed(columns: list[list[int]]) -> tuple[list[int], list[int]]:
     return start, [int(r) for rows in columns for r in rows]
 
 
+def minimum_degree(pattern: np.ndarray) -> list[int]:
+    """A fill-reducing symmetric order: the unknown with the fewest neighbours in the
+    elimination graph of pattern + pattern^T goes next (ties: the lowest index), and its
+    neighbours become a clique (the minimum-degree ordering, Tinney scheme 2)."""
+    graph = pattern | pattern.T
+    np.fill_diagonal(graph, False)
+    alive = np.ones(len(graph), dtype=bool)
+    order = []
+    for _ in range(len(graph)):
+        degree = np.where(alive, (graph & alive).sum(axis=1), len(graph) + 1)
+        v = int(np.argmin(degree))
+        neighbours = np.flatnonzero(graph[v] & alive)
+        graph[np.ix_(neighbours, neighbours)] = True
+        graph[neighbours, neighbours] = False
+        alive[v] = False
+        order.append(v)
+    return order
+
+
 def stage_lu(sparsity: ca.Sparsity, n_stages: int) -> StageLu:
     """The static LU of a stage Jacobian with CasADi pattern `sparsity` (unknowns ordered
-    stage by stage, as hm_stage's w)."""
+    stage by stage, as hm_stage's w): rows matched to a nonzero diagonal in the interleaved
+    order, then rows and columns in a minimum-degree order."""
     size = sparsity.size1()
-    order = interleaved_order(size // n_stages, n_stages)
+    order = np.array(interleaved_order(size // n_stages, n_stages))
     new_index = np.empty(size, dtype=int)
     new_index[order] = np.arange(size)
-    rows, cols = np.array(sparsity.get_triplet())
-    rows, cols = new_index[rows], new_index[cols]
+    stage_rows, stage_cols = np.array(sparsity.get_triplet())
     pattern = np.zeros((size, size), dtype=bool)
-    pattern[rows, cols] = True
-    row_of = diagonal_rows(pattern)
-    position = np.empty(size, dtype=int)
-    position[row_of] = np.arange(size)
-    rows = position[rows]
-    lower, upper = symbolic_factors(pattern[row_of])
+    pattern[new_index[stage_rows], new_index[stage_cols]] = True
+    row_of = np.array(diagonal_rows(pattern))
+    elimination = minimum_degree(pattern[row_of])
+    gather, scatter = order[row_of[elimination]], order[elimination]
+    row_position, col_position = np.empty(size, dtype=int), np.empty(size, dtype=int)
+    row_position[gather], col_position[scatter] = np.arange(size), np.arange(size)
+    rows, cols = row_position[stage_rows], col_position[stage_cols]
+    factorised = np.zeros((size, size), dtype=bool)
+    factorised[rows, cols] = True
+    lower, upper = symbolic_factors(factorised)
     entries = sorted(zip(cols, rows, range(len(rows)), strict=True))
     a_start, _ = compressed([[r for c, r, _ in entries if c == k] for k in range(size)])
     l_start, l_row = compressed(lower)
     u_start, u_row = compressed(upper)
-    return StageLu(size=size, swaps=permutation_swaps(row_of), a_start=a_start,
-                   a_source=[q for _, _, q in entries], a_row=[int(r) for _, r, _ in entries],
+    return StageLu(size=size, gather=[int(r) for r in gather], scatter=[int(c) for c in scatter],
+                   a_start=a_start, a_source=[q for _, _, q in entries],
+                   a_row=[int(r) for _, r, _ in entries],
                    l_start=l_start, l_row=l_row, u_start=u_start, u_row=u_row)
-

@@ -224,17 +224,15 @@ int hm_refresh(hm_instance *inst) {
 
 /* ---- one Radau IIA step of length h from d->(t, x, z); stages into inst->stage_w ---- */
 
-/* The stage Jacobian is factorised in the interleaved order: unknown i of stage k (entry
- * k (nx + nz) + i of a stage vector) at row and column HM_NSTAGE i + k, so that the stages
- * of one unknown sit side by side and the matrix is made of HM_NSTAGE x HM_NSTAGE blocks on
- * the pattern of the DAE's Jacobian (in the stage order it filled in 2.6x its nonzeros), its
- * rows then brought to a structurally nonzero diagonal (HM_SLU_SWAPS). With pivots on that
- * diagonal the structure of the factors is the same for every mode and value, and the
- * generated hm_slu_factor / hm_slu_solve (codegen/stage_lu.py, stage_lu_c.py) are
- * straight-line code over it: `normal`'s 40 x 40 matrix takes 1268 multiply-adds to
- * factorise and 453 to solve. When a diagonal pivot is too small for threshold pivoting,
- * the matrix goes to the partial-pivoting LU above. Either choice depends on the matrix
- * only, not on the history, so a restored FMU state continues bit for bit. */
+/* The stage Jacobian is factorised in a static order of its equations and unknowns
+ * (HM_SLU_GATHER, HM_SLU_SCATTER from codegen/stage_lu.py: each equation matched to an
+ * unknown with a structurally nonzero diagonal, then a minimum-degree order). With pivots
+ * on that diagonal the structure of the factors is the same for every mode and value, and
+ * the generated hm_slu_factor / hm_slu_solve (codegen/stage_lu_c.py) are straight-line code
+ * over it: `normal`'s 40 x 40 matrix takes 1005 multiply-adds to factorise and 399 to solve.
+ * When a diagonal pivot is too small for threshold pivoting, the matrix goes to the
+ * partial-pivoting LU above. Either choice depends on the matrix only, not on the history,
+ * so a restored FMU state continues bit for bit. */
 static lu_pattern stage_pattern(hm_data *d) {
     lu_pattern pat = {d->l_start, d->l_row, d->u_start, d->u_row, d->l_val, d->u_val,
                       d->inv_diag};
@@ -269,18 +267,11 @@ static int factor_stage_jacobian(hm_instance *inst, double h) {
 
 /* v := (stage Jacobian)^-1 v with the cached factorisation */
 static void stage_solve(hm_data *d, double *v) {
-    const int n = HM_NX + HM_NZ;
     double b[HM_NW];
-    for (int k = 0; k < HM_NSTAGE; k++)
-        for (int i = 0; i < n; i++) b[HM_NSTAGE * i + k] = v[k * n + i];
-    for (int k = 0; k < HM_NW; k++) {  /* the static row order */
-        int p = HM_SLU_SWAPS[k];
-        if (p != k) { double tmp = b[k]; b[k] = b[p]; b[p] = tmp; }
-    }
+    for (int k = 0; k < HM_NW; k++) b[k] = v[HM_SLU_GATHER[k]];  /* equations, factorised order */
     if (d->lu_static) hm_slu_solve(d->l_val, d->u_val, d->inv_diag, b);
     else lu_solve(HM_NW, d->piv, stage_pattern(d), b);
-    for (int k = 0; k < HM_NSTAGE; k++)
-        for (int i = 0; i < n; i++) v[k * n + i] = b[HM_NSTAGE * i + k];
+    for (int k = 0; k < HM_NW; k++) v[HM_SLU_SCATTER[k]] = b[k];  /* unknowns, stage order */
 }
 
 /* simplified Newton keeps a factorisation made for a step within 20 % of this one (it then
@@ -432,18 +423,42 @@ static void polynomial_point(const hm_instance *inst, const double *w, double th
         out[HM_NX + i] = l[0] * inst->d.z[i] + l[1] * w[HM_NX + i] + l[2] * w[n + HM_NX + i];
 }
 
-/* theta in (0, th_end] where the guard on the polynomial of stages w (step h) first goes
- * negative, to a quarter of EVENT_TIME_TOL by bisection; th_end if it does not go negative
- * there (th_end > 1 extrapolates a step that stopped short of the zero) */
+/* the smallest signed guard at theta (in units of h) on the polynomial of stages w */
+static double polynomial_guard(hm_instance *inst, const double *w, double h, double th) {
+    double xi[HM_ARR(HM_NX + HM_NZ)];
+    polynomial_point(inst, w, th, xi);
+    return min_signed_guard(inst, inst->d.t + th * h, xi, xi + HM_NX, NULL);
+}
+
+/* theta in (0, th_end] where the guard on the polynomial of stages w (step h) goes negative,
+ * to a quarter of EVENT_TIME_TOL; th_end if it is not negative there (th_end > 1
+ * extrapolates a step that stopped short of the zero). Illinois regula falsi on the bracket
+ * (Dowell & Jarratt 1971, as CVODE's root finding): a trial within a tenth of the tolerance
+ * of an end moves that far inside, so that the bracket closes from both sides, and a trial
+ * that did not halve the bracket of two trials before is followed by a bisection. Bisection
+ * alone took log2(h / tolerance), 30-35 guard evaluations per call. */
 static double polynomial_root(hm_instance *inst, const double *w, double h, double th_end) {
-    double xi[HM_ARR(HM_NX + HM_NZ)], lo = 0.0, hi = th_end;
-    polynomial_point(inst, w, hi, xi);
-    if (min_signed_guard(inst, inst->d.t + hi * h, xi, xi + HM_NX, NULL) >= 0.0) return hi;
-    while ((hi - lo) * h > 0.25 * EVENT_TIME_TOL) {
-        double th = 0.5 * (lo + hi);
-        polynomial_point(inst, w, th, xi);
-        if (min_signed_guard(inst, inst->d.t + th * h, xi, xi + HM_NX, NULL) < 0.0) hi = th;
-        else lo = th;
+    double lo = 0.0, hi = th_end, g_lo = polynomial_guard(inst, w, h, 0.0);
+    double g_hi = polynomial_guard(inst, w, h, hi);
+    if (g_hi >= 0.0) return hi;
+    const double tol = 0.25 * EVENT_TIME_TOL / h, margin = 0.1 * tol;
+    double widths[2] = {INFINITY, INFINITY};  /* the bracket before each of the last two trials */
+    int kept = 0;  /* +1: lo was kept by the last trial, -1: hi was */
+    for (int it = 0; it < 200 && hi - lo > tol; it++) {
+        double th = hi - g_hi * (hi - lo) / (g_hi - g_lo);
+        if (hi - lo > 0.5 * widths[it % 2]) th = 0.5 * (lo + hi);
+        widths[it % 2] = hi - lo;
+        th = fmin(fmax(th, lo + margin), hi - margin);  /* also catches NaN */
+        double g = polynomial_guard(inst, w, h, th);
+        if (g < 0.0) {
+            hi = th; g_hi = g;
+            if (kept == 1) g_lo *= 0.5;
+            kept = 1;
+        } else {
+            lo = th; g_lo = g;
+            if (kept == -1) g_hi *= 0.5;
+            kept = -1;
+        }
     }
     return hi;
 }
