@@ -43,8 +43,9 @@ typedef struct {
     int event_mode;       /* error control: 1 + the mode whose event the step follows, or 0 */
     double lu_m[HM_ARR(HM_NM)];
     int piv[HM_NW];
-    /* the factors' nonzeros, column by column (the stage Jacobian is sparse): rows and
-     * values below the diagonal of L and above the diagonal of U, 1 / the diagonal of U */
+    /* the factors' nonzeros, column by column: values below the diagonal of L and above the
+     * diagonal of U, 1 / the diagonal of U; on the static structure (lu_static, rows in
+     * hm_stage_lu.c) or with partial pivoting (rows here, interchanges in piv) */
     int l_start[HM_NW + 1], l_row[HM_LU_OFF_DIAG];
     int u_start[HM_NW + 1], u_row[HM_LU_OFF_DIAG];
     double l_val[HM_LU_OFF_DIAG], u_val[HM_LU_OFF_DIAG], inv_diag[HM_NW];
