@@ -343,13 +343,19 @@ static void lagrange(double th, double *l) {
     l[2] = th * (th - c1) / (1.0 - c1);
 }
 
+/* the last step's collocation polynomial predicts the stages of a step of length h: there
+ * is a usable last step (not after a start, an event, new values) and h is not much longer */
+static int polynomial_predicts(const hm_data *d, double h) {
+    return d->prev_valid && h <= 4.0 * d->prev_h;
+}
+
 /* Newton start: the last step's collocation polynomial extrapolated to the new stage times,
- * or, when there is no usable last step (start, event, new values) or the new step is much
- * longer, the explicit Euler line x0 + c h x'(0) with the algebraics held */
+ * or, when it does not predict them, the explicit Euler line x0 + c h x'(0) with the
+ * algebraics held */
 static void initial_stages(hm_instance *inst, double h, const double *slope) {
     const int n = HM_NX + HM_NZ;
     hm_data *d = &inst->d;
-    int polynomial = d->prev_valid && h <= 4.0 * d->prev_h;
+    int polynomial = polynomial_predicts(d, h);
     for (int k = 0; k < HM_NSTAGE; k++) {
         double *stage = inst->stage_w + k * n;
         if (polynomial) {
@@ -556,7 +562,11 @@ static int step_once(hm_instance *inst, double h, double level) {
     hm_data *d = &inst->d;
     double alg[HM_ARR(HM_NZ)];
     int halvings = 0;
-    call_model(inst, hm_dae, d->t, d->x, d->z, inst->slope, alg);
+    /* x'(0): for the error estimate and the Euler start (h only shrinks in the loop below,
+     * so a polynomial that predicts the first try predicts every retry); fixed steps
+     * skipped it at 7 % of their instructions */
+    if (d->step_min < d->step_max || !polynomial_predicts(d, h))
+        call_model(inst, hm_dae, d->t, d->x, d->z, inst->slope, alg);
     for (;;) {
         if (try_step(inst, h) != HM_OK) {
             if (++halvings > MAX_HALVINGS) break;
