@@ -441,8 +441,9 @@ static double polynomial_guard(hm_instance *inst, const double *w, double h, dou
  * extrapolates a step that stopped short of the zero). Illinois regula falsi on the bracket
  * (Dowell & Jarratt 1971, as CVODE's root finding): a trial within a tenth of the tolerance
  * of an end moves that far inside, so that the bracket closes from both sides, and a trial
- * that did not halve the bracket of two trials before is followed by a bisection. Bisection
- * alone took log2(h / tolerance), 30-35 guard evaluations per call. */
+ * that did not halve the bracket of two trials before is followed by a bisection. 7-10
+ * guard evaluations per call in `normal` and `lvad`, where bisection alone took
+ * log2(h / tolerance) + 1, 27-30. */
 static double polynomial_root(hm_instance *inst, const double *w, double h, double th_end) {
     double lo = 0.0, hi = th_end, g_lo = polynomial_guard(inst, w, h, 0.0);
     double g_hi = polynomial_guard(inst, w, h, hi);
