@@ -126,11 +126,11 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
               c_array("double", "HM_P_MIN", [_c_double(v.minimum) for v in params]),
               c_array("int", "HM_P_POSITIVE", [str(int(v.positive)) for v in params]),
               c_array("int", "HM_P_TUNABLE", [str(int(v.variability == "tunable"))
-                                                for v in params]),
+                                               for v in params]),
               c_array("double", "HM_U_START", [_c_double(v.start) for v in inputs]),
               c_array("char *const", "HM_VR_NAMES", names),
               f"#define HM_NCONSTRAINT {len(constraints)}",
               c_array("char *const", "HM_CONSTRAINT_MSGS",
-                       ['"' + m.replace('"', "'") + '"' for m in constraints]),
+                      ['"' + m.replace('"', "'") + '"' for m in constraints]),
               "#endif", ""]
     return "\n".join(lines)

@@ -40,7 +40,7 @@ class StageLu:
     size: int
     gather: list[int]  # row k of the factorised matrix is equation gather[k] of hm_stage's
     scatter: list[int]  # column k is unknown scatter[k] of w
-    a_start: list[int]  # column k of the permuted matrix: entries a_start[k]..a_start[k+1]
+    a_start: list[int]  # column k of the factorised matrix: entries a_start[k]..a_start[k+1]
     a_source: list[int]  # ... the index of each in CasADi's nonzeros
     a_row: list[int]  # ... and its row
     l_start: list[int]
@@ -50,7 +50,8 @@ class StageLu:
 
 
 def interleaved_order(n_unknowns: int, n_stages: int) -> list[int]:
-    """position in the stage vector of the interleaved unknown at each index"""
+    """For each index of the interleaved order (unknown i of stage k at n_stages i + k), the
+    position of that unknown in the stage vector (stage k at k n_unknowns + i)."""
     order = [0] * (n_unknowns * n_stages)
     for stage in range(n_stages):
         for unknown in range(n_unknowns):
