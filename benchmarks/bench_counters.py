@@ -7,8 +7,9 @@ simulated seconds from its start state in one fmi2DoStep; the FMU's solver stati
 `solver.*` statistics the runtime declares) are divided by the simulated time. A counter
 more than TOLERANCE above its baseline fails the run (exit 1); one more than TOLERANCE below
 prints a reminder to update the baseline (`--write-baseline`). The wall-clock speed of the
-kernel, the IDAS reference and svZeroDSolver's coronary case are measured in the same run
-and written to the JSON as ratios; they never fail the run (shared machines are noisy).
+kernel, the IDAS reference and svZeroDSolver's coronary case are measured in the same run,
+in turn round after round, and written to the JSON as ratios; they never fail the run
+(shared machines are noisy).
 
     python benchmarks/bench_counters.py [--baseline benchmarks/baseline.json]
                                         [--out benchmarks/results] [--write-baseline]
@@ -18,10 +19,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 from pathlib import Path
 
-from bench_speed import SVZEROD_CASES, kernel_job, reference_job, svzerod_job, timed
+from bench_speed import (
+    SVZEROD_CASES,
+    interleaved,
+    kernel_job,
+    paired_ratio,
+    reference_job,
+    svzerod_job,
+)
 
 from hemofmu.codegen.variables import SOLVER_STATISTICS
 from hemofmu.fmu.instance import FmuInstance
@@ -67,19 +76,23 @@ def compare(current: dict, baseline: dict) -> tuple[list[str], list[str]]:
 
 
 def wall_clock() -> dict[str, float | str]:
-    """x real time of the kernel (normal), IDAS and svZeroDSolver's coronary case (when its
-    case file is beside the checkout, in ../shared), and the ratios."""
+    """x real time of the kernel (normal), IDAS and svZeroDSolver's coronary case, timed in
+    turn (bench_speed.interleaved), and the ratios (medians of the ratios within a round)."""
     model = load_model("normal")
-    kernel = timed(kernel_job(kernel_of(model), parameter_values(model)), 3)["x_real_time"]
-    idas = timed(reference_job(), 1)["x_real_time"]
-    speeds: dict[str, float | str] = {"kernel_normal": kernel, "idas_reference_normal": idas,
-                                      "kernel_over_idas": kernel / idas}
     case = "closedLoopHeart_withCoronaries"
-    if not (SVZEROD_CASES / f"{case}.json").exists():
-        speeds["svzerod"] = f"not timed: {SVZEROD_CASES / case}.json not found"
-        return speeds
-    svzerod = timed(svzerod_job(case, 1000), 3)["x_real_time"]
-    return {**speeds, "svzerod_coronary_1000pts": svzerod, "kernel_over_svzerod": kernel / svzerod}
+    jobs = {"kernel": (kernel_job(kernel_of(model), parameter_values(model)), 3),
+            "idas": (reference_job(), 1)}
+    if (SVZEROD_CASES / f"{case}.json").exists():
+        jobs["svzerod"] = (svzerod_job(case, 1000), 3)
+    speeds = interleaved(jobs)
+    report: dict[str, float | str] = {
+        "kernel_normal": statistics.median(speeds["kernel"]),
+        "idas_reference_normal": statistics.median(speeds["idas"]),
+        "kernel_over_idas": paired_ratio(speeds["kernel"], speeds["idas"])}
+    if "svzerod" not in speeds:
+        return {**report, "svzerod": f"not timed: {SVZEROD_CASES / case}.json not found"}
+    return {**report, "svzerod_coronary_1000pts": statistics.median(speeds["svzerod"]),
+            "kernel_over_svzerod": paired_ratio(speeds["kernel"], speeds["svzerod"])}
 
 
 def main() -> int:

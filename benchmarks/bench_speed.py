@@ -4,7 +4,8 @@ Figures are simulated seconds per wall second (x real time) of the `normal` scen
 the kernel of `lvad`, the same loop with the POLVAD; the kernels at their default fixed
 2 ms steps and with error control on (steps 1e-5 to 10 ms), with their solver counters), each
 the median of several repeats (min and max reported, so the noise of a shared machine is
-visible), plus the ratios between them, the FMU build time and the memory of one instance,
+visible), the jobs run in turn round after round, plus the ratios between them (medians of
+the ratios within a round), the FMU build time and the memory of one instance,
 and the accuracy of both kernel settings against IDAS at rtol 1e-9 (beat indices on a
 0.25 ms output grid and on the default 2 ms one, states at a beat start).
 
@@ -61,15 +62,29 @@ def stopwatch(work: Callable[[], float]) -> tuple[float, float]:
     return simulated, time.perf_counter() - start
 
 
-def timed(job: Job, repeats: int) -> dict[str, float]:
-    """Run `job` `repeats` times: x real time as median, min, max and relative spread."""
-    speeds = []
-    for _ in range(repeats):
-        simulated, wall = job()
-        speeds.append(simulated / wall)
+def summary(speeds: list[float]) -> dict[str, float]:
+    """x real time as median, min, max and relative spread of repeated runs."""
     median = statistics.median(speeds)
     return {"x_real_time": median, "min": min(speeds), "max": max(speeds),
-            "spread": (max(speeds) - min(speeds)) / median, "repeats": repeats}
+            "spread": (max(speeds) - min(speeds)) / median, "repeats": len(speeds)}
+
+
+def interleaved(jobs: dict[str, tuple[Job, int]]) -> dict[str, list[float]]:
+    """x real time of each run of each job (name: (job, repeats)), the jobs in turn round
+    after round (a job with fewer repeats only in the first rounds), so that a slow phase
+    of a shared machine hits every job alike rather than the ones timed during it."""
+    speeds: dict[str, list[float]] = {name: [] for name in jobs}
+    for round_ in range(max(repeats for _, repeats in jobs.values())):
+        for name, (job, repeats) in jobs.items():
+            if round_ < repeats:
+                simulated, wall = job()
+                speeds[name].append(simulated / wall)
+    return speeds
+
+
+def paired_ratio(faster: list[float], slower: list[float]) -> float:
+    """Median over rounds of the ratio of two interleaved jobs' speeds in the same round."""
+    return statistics.median(a / b for a, b in zip(faster, slower, strict=False))
 
 
 def kernel_job(fmu: Path, start_values: dict[str, float] | None = None) -> Job:
@@ -216,33 +231,33 @@ def main() -> None:
         fmu = build_fmu(scenario_spec(load_model("normal")), Path(scratch) / "normal.fmu")
         build_seconds = time.perf_counter() - start
         lvad = build_fmu(scenario_spec(load_model("lvad")), Path(scratch) / "lvad.fmu")
-        figures = {
-            "kernel_one_dostep_60s": timed(kernel_job(fmu), args.repeats),
-            "kernel_adaptive_one_dostep_60s": timed(kernel_job(fmu, ADAPTIVE), args.repeats),
-            "kernel_lvad_one_dostep_60s": timed(kernel_job(lvad), args.repeats),
-            "kernel_lvad_adaptive_one_dostep_60s": timed(kernel_job(lvad, ADAPTIVE),
-                                                         args.repeats),
-            "fmpy_simulate_fmu_cs_10ms": timed(fmpy_job(fmu), args.repeats),
-            "casadi_idas_reference": timed(reference_job(), max(1, args.repeats // 2)),
-            "svzerod_closed_loop_coronary_1000pts": timed(
+        half = max(1, args.repeats // 2)
+        speeds = interleaved({
+            "kernel_one_dostep_60s": (kernel_job(fmu), args.repeats),
+            "kernel_adaptive_one_dostep_60s": (kernel_job(fmu, ADAPTIVE), args.repeats),
+            "kernel_lvad_one_dostep_60s": (kernel_job(lvad), args.repeats),
+            "kernel_lvad_adaptive_one_dostep_60s": (kernel_job(lvad, ADAPTIVE), args.repeats),
+            "fmpy_simulate_fmu_cs_10ms": (fmpy_job(fmu), args.repeats),
+            "casadi_idas_reference": (reference_job(), half),
+            "svzerod_closed_loop_coronary_1000pts": (
                 svzerod_job("closedLoopHeart_withCoronaries", 1000), args.repeats),
-            "svzerod_closed_loop_single_vessel_1000pts": timed(
+            "svzerod_closed_loop_single_vessel_1000pts": (
                 svzerod_job("closedLoopHeart_singleVessel", 1000), args.repeats),
-        }
+        })
         counters = {"normal": kernel_counters(fmu),
                     "normal_adaptive": kernel_counters(fmu, ADAPTIVE),
                     "lvad": kernel_counters(lvad),
                     "lvad_adaptive": kernel_counters(lvad, ADAPTIVE)}
         memory = instance_memory(fmu)
     errors = {"fixed_2ms": accuracy({}), "adaptive": accuracy(ADAPTIVE)}
-    kernel = figures["kernel_one_dostep_60s"]["x_real_time"]
-    ratios = {f"kernel_over_{key}": kernel / value["x_real_time"]
-              for key, value in figures.items() if not key.startswith("kernel_")}
+    figures = {name: summary(values) for name, values in speeds.items()}
+    kernel = speeds["kernel_one_dostep_60s"]
+    ratios = {f"kernel_over_{key}": paired_ratio(kernel, values)
+              for key, values in speeds.items() if not key.startswith("kernel_")}
     for name, fixed in (("normal", "kernel_one_dostep_60s"),
                         ("lvad", "kernel_lvad_one_dostep_60s")):
         adaptive = fixed.replace("one_dostep", "adaptive_one_dostep")
-        ratios[f"{name}_adaptive_over_fixed_2ms"] = (figures[adaptive]["x_real_time"]
-                                                     / figures[fixed]["x_real_time"])
+        ratios[f"{name}_adaptive_over_fixed_2ms"] = paired_ratio(speeds[adaptive], speeds[fixed])
     report = {"machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
                           "processor": platform.processor() or platform.machine()},
               "scenario": "normal", "simulated_seconds_per_timing": SIMULATED,
