@@ -1,15 +1,17 @@
 """The static sparse LU of the stage Jacobian: its order and the generated C, checked against
-numpy on matrices with the stage Jacobian's pattern."""
+numpy on matrices with the stage Jacobian's pattern; and the compilation of a kernel's C."""
 
 from __future__ import annotations
 
 import ctypes
 import subprocess
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
 
+from hemofmu.codegen.build import BuildError, compile_shared
 from hemofmu.codegen.kernel import RADAU_C, kernel_functions
 from hemofmu.codegen.stage_lu import StageLu, stage_lu
 from hemofmu.codegen.stage_lu_c import stage_lu_header, stage_lu_source
@@ -97,3 +99,11 @@ def test_a_small_diagonal_pivot_is_rejected(pattern: ca.Sparsity, lu: StageLu,
     status, _ = factor_and_solve(compiled, lu, stage_matrix(pattern, lu, factorised),
                                  np.ones(lu.size))
     assert status == k + 1
+
+
+def test_a_compile_error_names_the_file_and_leaves_no_objects(tmp_path: Path) -> None:
+    (tmp_path / "fine.c").write_text("int fine(void) { return 1; }\n")
+    (tmp_path / "broken.c").write_text("int broken(void) { return }\n")
+    with pytest.raises(BuildError, match=r"broken\.c"):
+        compile_shared(tmp_path, tmp_path / "out" / "kernel.so")
+    assert not list(tmp_path.glob("*.o")) and not (tmp_path / "out" / "kernel.so").exists()
