@@ -79,7 +79,10 @@ def test_only_fmi2_symbols_are_exported(fmus: dict[str, Path], tmp_path: Path) -
     symbols = [line.split()[-1] for line in out.splitlines() if line.strip()]
     assert len(symbols) == 44
     assert all(s.startswith("fmi2") for s in symbols)
-    assert (tmp_path / "sources" / "hm_kernel.c").is_file()
+    sources = tmp_path / "sources"
+    assert all((sources / name).is_file()
+               for name in ("hm_kernel.c", "hm_kernel_sens.c", "hm_stage_lu.c", "hm_solver.c"))
+    assert not list(sources.glob("*.o"))
 
 
 @pytest.mark.parametrize("name", SCENARIOS)

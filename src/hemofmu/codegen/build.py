@@ -30,8 +30,8 @@ CFLAGS = ("-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-fPIC",
           "-std=c99", "-D_DEFAULT_SOURCE")
 # The generated straight-line LU compiles to the same code at -O1 (449 M against 448 M
 # instructions per minute of `normal`) in less than half of -O2's time (2.2 s against 5 s for
-# `bivad`'s).
-FILE_CFLAGS = {"hm_stage_lu.c": ("-O1",)}
+# `bivad`'s); the directional derivatives (kernel.SEPARATE_FILES) are not on the step's path.
+FILE_CFLAGS = {"hm_stage_lu.c": ("-O1",), "hm_kernel_sens.c": ("-O1",)}
 
 
 class BuildError(RuntimeError):
@@ -67,10 +67,11 @@ def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
     """Write all C sources into `folder`; returns (guid, modelDescription text)."""
     folder.mkdir(parents=True, exist_ok=True)
     functions = kernel_functions(spec.dae)
-    generate_kernel(functions, "hm_kernel.c", str(folder))
+    digest = hashlib.sha256()
+    for name in generate_kernel(functions, str(folder)):
+        digest.update((folder / name).read_bytes())
     table = variable_table(spec.dae, spec.parameters,
                            dict(zip(spec.dae.u_names, spec.dae.u_start, strict=True)))
-    digest = hashlib.sha256((folder / "hm_kernel.c").read_bytes())
     digest.update(repr([(v.name, v.vr, v.start, v.variability) for v in table]).encode())
     digest.update(spec.identifier.encode())
     guid = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"

@@ -85,10 +85,22 @@ def kernel_functions(dae: Dae) -> list[ca.Function]:
     ]
 
 
-def generate_kernel(functions: list[ca.Function], filename: str, folder: str) -> None:
-    """Write `folder/filename` (C) and its header from the kernel functions."""
-    generator = ca.CodeGenerator(filename, {"with_header": True, "casadi_real": "double",
-                                            "casadi_int": "long long int"})
+# Functions generated into a C file of their own, compiled side by side with hm_kernel.c:
+# hm_sens, only for fmi2GetDirectionalDerivative, took 1.9 s of `normal`'s 2.5 s of -O2
+# compilation of the CasADi functions (3.2 s of 5.6 s for `bivad`).
+SEPARATE_FILES = {"hm_sens": "hm_kernel_sens"}
+
+
+def generate_kernel(functions: list[ca.Function], folder: str) -> list[str]:
+    """Write the kernel functions as C with headers into `folder`: hm_kernel.c and one file
+    per SEPARATE_FILES stem; returns the C file names."""
+    files: dict[str, list[ca.Function]] = {}
     for function in functions:
-        generator.add(function)
-    generator.generate(folder + "/")
+        files.setdefault(SEPARATE_FILES.get(function.name(), "hm_kernel"), []).append(function)
+    for stem, members in files.items():
+        generator = ca.CodeGenerator(f"{stem}.c", {"with_header": True, "casadi_real": "double",
+                                                   "casadi_int": "long long int"})
+        for function in members:
+            generator.add(function)
+        generator.generate(folder + "/")
+    return sorted(f"{stem}.c" for stem in files)

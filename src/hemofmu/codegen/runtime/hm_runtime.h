@@ -1,8 +1,8 @@
 /* hemofmu runtime: the model-independent part of every generated FMU.
  *
- * The generated files hm_model.h (sizes, value references, parameter metadata, GUID) and
- * hm_kernel.c/.h (CasADi functions) describe the model; this runtime is never edited per
- * model. All numerical state of an instance lives in hm_data, so FMU state save/restore
+ * The generated files describe the model: hm_model.h (sizes, value references, parameter
+ * metadata, GUID), hm_kernel.c/.h and hm_kernel_sens.c/.h (CasADi functions), hm_stage_lu.c/.h
+ * (the stage Jacobian's LU); this runtime is never edited per model. All numerical state of an instance lives in hm_data, so FMU state save/restore
  * and serialisation are plain copies and reproduce a continuation bit for bit.
  */
 #ifndef HM_RUNTIME_H
@@ -11,6 +11,7 @@
 #include "fmi2Functions.h"
 #include "hm_model.h"
 #include "hm_kernel.h"
+#include "hm_kernel_sens.h"
 
 #define HM_NW (HM_NSTAGE * (HM_NX + HM_NZ))
 #define HM_NS_ROWS (HM_NY + HM_NX)
