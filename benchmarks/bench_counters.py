@@ -76,8 +76,9 @@ def compare(current: dict, baseline: dict) -> tuple[list[str], list[str]]:
 
 
 def wall_clock() -> dict[str, float | str]:
-    """x real time of the kernel (normal), IDAS and svZeroDSolver's coronary case, timed in
-    turn (bench_speed.interleaved), and the ratios (medians of the ratios within a round)."""
+    """x real time of the kernel (normal), IDAS and svZeroDSolver's coronary case (when its
+    case file is in benchmarks/svzerod_cases), timed in turn (bench_speed.interleaved), and
+    the ratios (medians of the ratios within a round)."""
     model = load_model("normal")
     case = "closedLoopHeart_withCoronaries"
     jobs = {"kernel": (kernel_job(kernel_of(model), parameter_values(model)), 3),
