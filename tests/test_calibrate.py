@@ -76,7 +76,8 @@ BAD_CONDITIONS = [
     ('[targets]\ncardiac_output_l_min = { value = 5.0, unit = "L/min" }',
      "cardiac_output_l_min"),
     ('[targets]\ncardiac_output_l_min = { value = 5.0, unit = "L/min", sigma = 0.1 }\n'
-     '[estimate]\nparameters = ["no_such_parameter"]', "estimate.parameters"),    *BAD_CONDITIONS,
+     '[estimate]\nparameters = ["no_such_parameter"]', "estimate.parameters"),
+    *BAD_CONDITIONS,
 ])
 def test_bad_targets_name_file_and_key(text: str, key: str, tmp_path: Path,
                                        capsys: pytest.CaptureFixture[str]) -> None:

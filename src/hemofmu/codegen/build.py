@@ -15,7 +15,7 @@ import casadi as ca
 import fmpy
 import numpy as np
 
-from hemofmu.codegen.kernel import RADAU_C, generate_kernel, kernel_functions
+from hemofmu.codegen.kernel import RADAU_C, SEPARATE_FILES, generate_kernel, kernel_functions
 from hemofmu.codegen.render import model_description, model_header
 from hemofmu.codegen.stage_lu import stage_lu
 from hemofmu.codegen.stage_lu_c import stage_lu_header, stage_lu_source
@@ -31,7 +31,8 @@ CFLAGS = ("-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-fPIC",
 # The generated straight-line LU compiles to the same code at -O1 (449 M against 448 M
 # instructions per minute of `normal`) in less than half of -O2's time (2.2 s against 5 s for
 # `bivad`'s); the directional derivatives (kernel.SEPARATE_FILES) are not on the step's path.
-FILE_CFLAGS = {"hm_stage_lu.c": ("-O1",), "hm_kernel_sens.c": ("-O1",)}
+FILE_CFLAGS = {"hm_stage_lu.c": ("-O1",)} | {f"{stem}.c": ("-O1",)
+                                             for stem in SEPARATE_FILES.values()}
 
 
 class BuildError(RuntimeError):

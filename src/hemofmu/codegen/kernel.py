@@ -86,8 +86,8 @@ def kernel_functions(dae: Dae) -> list[ca.Function]:
 
 
 # Functions generated into a C file of their own, compiled side by side with hm_kernel.c:
-# hm_sens, only for fmi2GetDirectionalDerivative, took 1.9 s of `normal`'s 2.5 s of -O2
-# compilation of the CasADi functions (3.2 s of 5.6 s for `bivad`).
+# hm_sens, only for fmi2GetDirectionalDerivative, took 1.9 s of `normal`'s 3.4 s of -O2
+# compilation of the CasADi functions, each compiled alone (3.2 s of 5.6 s for `bivad`).
 SEPARATE_FILES = {"hm_sens": "hm_kernel_sens"}
 
 

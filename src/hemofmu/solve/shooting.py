@@ -223,10 +223,10 @@ def beat_derivatives(solver: ReferenceSolver, sens: Sensitivities, s: State, t_e
                                 experiment.event_time_tolerance)
         total, increment = sens.segment(s, end.t - s.t, total)
         quadratures += increment
-        if not event and t_end - end.t <= 1e-12:
-            return end, total, quadratures
         if not event:
-            s = end
+            if t_end - end.t <= 1e-12:
+                return end, total, quadratures
+            s = end  # a heart-beat end on the way: search on from it
             continue
         after = settled(solver, end, end.p)
         if np.any(after.m != end.m):
