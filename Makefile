@@ -28,6 +28,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_speed.py --out benchmarks/results
+	$(BIN)/python benchmarks/bench_equal_accuracy.py --out benchmarks/results
 
 bench-ci: $(STAMP)
 	$(BIN)/python benchmarks/bench_counters.py --baseline benchmarks/baseline.json --out benchmarks/results
