@@ -18,11 +18,14 @@ from hemofmu.fmu.kernel import scenario_spec
 from hemofmu.fmu.simulate import HEART_PHASE, result_from_fmpy
 from hemofmu.fmu.simulate import simulate_fmu as run_fmu
 from hemofmu.model import load_model
+from hemofmu.model.parameters import Entry
+from hemofmu.model.scenarios import Event
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
 from hemofmu.solve.reference import simulate
 
 SCENARIOS = ("normal", "lhf", "rhf")
+ERROR_CONTROL = {"solver.step_min": 1e-5, "solver.step_max": 1e-2}
 DURATION = 8.0
 GROUPS = ("heart", "coronary")  # the index groups of the three scenarios' netlist
 
@@ -141,33 +144,67 @@ def test_two_interleaved_instances_equal_each_alone(fmus: dict[str, Path]) -> No
 
 def test_saved_and_serialized_state_reproduce_continuation_bit_for_bit(
         fmus: dict[str, Path]) -> None:
+    """Saved inside a 2 ms step (at 1.2345 s), so the state holds the step taken past it."""
     runner = FmuInstance(fmus["normal"])
     names = ["P_as", "P_lv", "V_lv", "LH.ventricle.V", "solver.steps"]
-    runner.step_to(1.234)
+    runner.step_to(1.2345)
     state = runner.slave.getFMUstate()
     serialized = runner.slave.serializeFMUstate(state)
-    times = [1.5, 2.0, 2.7]
+    times = [1.2349, 1.5, 2.0, 2.7001]
     first = run_states(runner, times, names)
     runner.slave.setFMUstate(state)
-    runner.time = 1.234
+    runner.time = 1.2345
     again = run_states(runner, times, names)
     restored = runner.slave.deSerializeFMUstate(serialized)
     runner.slave.setFMUstate(restored)
-    runner.time = 1.234
+    runner.time = 1.2345
     from_bytes = run_states(runner, times, names)
     assert np.array_equal(first, again)
     assert np.array_equal(first, from_bytes)
 
 
-def test_communication_step_does_not_change_the_result(fmus: dict[str, Path]) -> None:
-    names = ["LH.ventricle.V", "SAC.arteries.V", "PVC.veins.V", "P_as"]
+@pytest.mark.parametrize("settings", [{}, ERROR_CONTROL], ids=["fixed", "error_control"])
+def test_communication_step_does_not_change_the_result(fmus: dict[str, Path],
+                                                       settings: dict[str, float]) -> None:
+    """Steps end on their own grid and events, not on communication points (those inside a
+    step are read off its polynomial): every grid, on the steps' or not, takes the same
+    steps and ends in the same state as one doStep."""
+    names = ["LH.ventricle.V", "SAC.arteries.V", "PVC.veins.V", "P_as", "solver.steps",
+             "solver.factorizations"]
     finals = []
-    for dt in (1e-3, 1e-2, 1e-1):
-        runner = FmuInstance(fmus["normal"])
+    for dt in (3.0, 7e-4, 1e-3, 3e-3, 1e-2, 1e-1):
+        runner = FmuInstance(fmus["normal"], start_values=settings)
         count = round(3.0 / dt)
-        finals.append(run_states(runner, [k * dt for k in range(1, count + 1)], names)[-1])
+        finals.append(run_states(runner, [3.0 * k / count for k in range(1, count + 1)],
+                                 names)[-1])
     finals = np.array(finals)
-    assert np.max(np.abs(finals - finals[0]) / (1.0 + np.abs(finals[0]))) < 1e-5
+    assert np.max(np.abs(finals - finals[0]) / (1.0 + np.abs(finals[0]))) < 1e-12
+
+
+def test_values_set_inside_a_step_hold_from_that_point(fmus: dict[str, Path]) -> None:
+    """Emax_lv lowered at 1.503 s, inside a 2 ms step that was taken past it: the states
+    read there do not move, the run goes on from them, and matches IDAS with the same
+    parameter event; setting a value unchanged keeps the step taken past the point."""
+    model = load_model("normal")
+    event = Event(1.503, "Emax_lv", Entry(0.8, "mmHg/ml", "test", "test"))
+    reference = simulate(model, Experiment(duration=3.0, until_periodic=False,
+                                           events=(event,)))
+    runner = FmuInstance(fmus["normal"])
+    runner.step_to(1.503)
+    before = runner.get(model.dae.x_names)
+    runner.set("HR", runner.get(["HR"])[0])
+    runner.step_to(1.5035)
+    unchanged = FmuInstance(fmus["normal"])
+    unchanged.step_to(1.5035)
+    assert np.array_equal(runner.get(model.dae.x_names), unchanged.get(model.dae.x_names))
+    runner = FmuInstance(fmus["normal"])
+    runner.step_to(1.503)
+    runner.set("Emax_lv", 0.8)
+    assert np.array_equal(runner.get(model.dae.x_names), before)
+    runner.step_to(3.0)
+    states = runner.get(model.dae.x_names)
+    expected = np.array([reference.signals[name][-1] for name in model.dae.x_names])
+    assert np.max(np.abs(states - expected) / (1.0 + np.abs(expected))) < 1e-5
 
 
 def test_heart_failure_switched_on_mid_run_lowers_pressure(fmus: dict[str, Path]) -> None:

@@ -275,19 +275,21 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
             logmsg(inst, fmi2Error, "logStatusError", "fmi2SetReal: %s", HM_CONSTRAINT_MSGS[k]);
             return fmi2Error;  /* nothing was changed */
         }
+    /* a value set again unchanged (masters often set every input at every communication
+     * point) leaves the solver's state alone: the step taken past the point, the factors */
     for (size_t i = 0; i < n; i++) {
         fmi2ValueReference r = vr[i];
-        if (r < HM_VR_SOLVER) {
-            if (inst->d.p[r - HM_VR_P] != value[i]) inst->p_changed[r - HM_VR_P] = 1;
-            inst->d.p[r - HM_VR_P] = value[i];
-        }
-        else if (r == HM_VR_STEP_MIN) inst->d.step_min = value[i];
-        else if (r == HM_VR_STEP_MAX) inst->d.step_max = value[i];
-        else if (r == HM_VR_TOL) inst->d.tolerance = value[i];
-        else if (r == HM_VR_ERR_TOL) inst->d.error_tolerance = value[i];
-        else inst->d.u[r - HM_VR_U] = value[i];
+        double *slot = r < HM_VR_SOLVER ? &inst->d.p[r - HM_VR_P]
+                       : r == HM_VR_STEP_MIN ? &inst->d.step_min
+                       : r == HM_VR_STEP_MAX ? &inst->d.step_max
+                       : r == HM_VR_TOL ? &inst->d.tolerance
+                       : r == HM_VR_ERR_TOL ? &inst->d.error_tolerance
+                       : &inst->d.u[r - HM_VR_U];
+        if (*slot == value[i]) continue;
+        if (r < HM_VR_SOLVER) inst->p_changed[r - HM_VR_P] = 1;
+        *slot = value[i];
+        inst->d.dirty = 1;
     }
-    inst->d.dirty = 1;
     return fmi2OK;
 }
 
@@ -342,11 +344,14 @@ static int valid_state(hm_instance *inst, const char *fn, const hm_saved *s) {
         why = "not a state of this FMU";
     else if (!isfinite(d->t) || !all_finite(d->x, HM_NX) || !all_finite(d->z, HM_NZ) ||
              !all_finite(d->u, HM_NU) || !all_finite(d->p, HM_NP) ||
-             !all_finite(d->latch, HM_ND))
+             !all_finite(d->latch, HM_ND) || !all_finite(d->ahead_xz, HM_NX + HM_NZ) ||
+             !isfinite(d->ahead_t) || !all_finite(d->ahead_latch, HM_ND))
         why = "it holds a value that is not finite";
     else
         for (int i = 0; i < HM_NM; i++)
-            if (d->m[i] != 0.0 && d->m[i] != 1.0) why = "it holds a mode other than 0 or 1";
+            if ((d->m[i] != 0.0 && d->m[i] != 1.0) ||
+                (d->ahead_m[i] != 0.0 && d->ahead_m[i] != 1.0))
+                why = "it holds a mode other than 0 or 1";
     if (why) logmsg(inst, fmi2Error, "logStatusError", "%s: %s", fn, why);
     return why == NULL;
 }

@@ -54,6 +54,15 @@ typedef struct {
     double prev_h;
     double prev_start[HM_ARR(HM_NX + HM_NZ)];
     double prev_w[HM_NW];
+    /* dense output: the last step ended past the communication point d->t, at ahead_t with
+     * [x; z] = ahead_xz and the modes and latches ahead_m, ahead_latch (after the event it
+     * ended at, if it did); d->x, d->z are that step's collocation polynomial at d->t, d->m
+     * and d->latch the modes and latches it was taken in */
+    int ahead;
+    double ahead_t;
+    double ahead_xz[HM_ARR(HM_NX + HM_NZ)];
+    double ahead_m[HM_ARR(HM_NM)];
+    double ahead_latch[HM_ARR(HM_ND)];
     double counters[HM_NSTATS];  /* steps, Newton iterations, factorisations, mode switches,
                                   * located events, rejected steps */
 } hm_data;

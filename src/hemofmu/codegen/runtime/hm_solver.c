@@ -6,8 +6,10 @@
  * Illinois regula falsi on the step length (each trial a full Newton solve, the first
  * trial from the collocation polynomial), the step is cut there, the mode toggles and
  * the algebraics are re-solved. The step length is error-controlled between step_min and
- * step_max, on levels step_max / 2^k, and steps end on multiples of their level, so on
- * multiples of step_max: communication points on that grid do not change the result.
+ * step_max, on levels step_max / 2^k, and steps end on multiples of their level and on
+ * events, never on communication points: a point inside a step is read off the step's
+ * collocation polynomial (hm_advance), so communication points change no result unless
+ * new values are set there.
  */
 #include <math.h>
 #include <stdio.h>
@@ -202,6 +204,7 @@ int hm_initialize(hm_instance *inst) {
     d->lu_valid = 0;
     d->lu_static = 0;
     d->prev_valid = 0;
+    d->ahead = 0;
     d->contraction = 1.0;
     for (int i = 0; i < HM_NM; i++) d->event_level[i] = 0.0;
     d->event_mode = 0;
@@ -219,6 +222,7 @@ int hm_refresh(hm_instance *inst) {
     inst->d.dirty = 0;
     inst->d.lu_valid = 0;
     inst->d.prev_valid = 0;
+    inst->d.ahead = 0;  /* new values hold from the communication point on: start there */
     return hm_consistent_modes(inst);
 }
 
@@ -343,6 +347,16 @@ static void lagrange(double th, double *l) {
     l[2] = th * (th - c1) / (1.0 - c1);
 }
 
+/* [x; z] at theta (in units of the last step, 0 at its start) on the last step's
+ * collocation polynomial */
+static void previous_polynomial(const hm_data *d, double th, double *out) {
+    const int n = HM_NX + HM_NZ;
+    double l[3];
+    lagrange(th, l);
+    for (int i = 0; i < n; i++)
+        out[i] = l[0] * d->prev_start[i] + l[1] * d->prev_w[i] + l[2] * d->prev_w[n + i];
+}
+
 /* the last step's collocation polynomial predicts the stages of a step of length h: there
  * is a usable last step (not after a start, an event, new values) and h is not much longer */
 static int polynomial_predicts(const hm_data *d, double h) {
@@ -359,10 +373,7 @@ static void initial_stages(hm_instance *inst, double h, const double *slope) {
     for (int k = 0; k < HM_NSTAGE; k++) {
         double *stage = inst->stage_w + k * n;
         if (polynomial) {
-            double l[3];
-            lagrange(1.0 + RADAU_C[k] * h / d->prev_h, l);
-            for (int i = 0; i < n; i++)
-                stage[i] = l[0] * d->prev_start[i] + l[1] * d->prev_w[i] + l[2] * d->prev_w[n + i];
+            previous_polynomial(d, 1.0 + RADAU_C[k] * h / d->prev_h, stage);
         } else {
             for (int i = 0; i < HM_NX; i++) stage[i] = d->x[i] + RADAU_C[k] * h * slope[i];
             memcpy(stage + HM_NX, d->z, HM_NZ * sizeof(double));
@@ -616,17 +627,61 @@ static int step_once(hm_instance *inst, double h, double level) {
     return HM_FAIL;
 }
 
+/* the point t (within the last step, which ended at ahead_t) on that step's collocation
+ * polynomial, with the algebraics solved there: the communication point's values */
+static int view_at(hm_instance *inst, double t) {
+    hm_data *d = &inst->d;
+    double xz[HM_ARR(HM_NX + HM_NZ)];
+    previous_polynomial(d, 1.0 - (d->ahead_t - t) / d->prev_h, xz);
+    memcpy(d->x, xz, HM_NX * sizeof(double));
+    memcpy(d->z, xz + HM_NX, HM_NZ * sizeof(double));
+    d->t = t;
+    d->last_good_t = t;
+    return hm_solve_z(inst);
+}
+
+/* Advance to the communication point t_end. Steps end on multiples of their level (so of
+ * step_max) and on events, not on communication points: a step that ends past t_end is kept
+ * and t_end's values are read off its collocation polynomial, with the modes and latches
+ * the step was taken in (dense output, as CVODE's CV_NORMAL mode and RADAU5's CONTR5), so
+ * communication points change no step. The next call continues from the step's end (and
+ * its modes, if it ended at an event), unless new values were set at t_end: hm_refresh
+ * then restarts from t_end's values. */
 int hm_advance(hm_instance *inst, double t_end) {
     hm_data *d = &inst->d;
+    const double reached = 1e-12 * (1.0 + fabs(t_end));
     if (hm_refresh(inst) != HM_OK) return HM_FAIL;
-    while (t_end - d->t > 1e-12 * (1.0 + fabs(t_end))) {
+    if (d->ahead) {
+        if (d->ahead_t - t_end >= -reached) return view_at(inst, t_end);
+        d->ahead = 0;
+        d->t = d->ahead_t;
+        memcpy(d->x, d->ahead_xz, HM_NX * sizeof(double));
+        memcpy(d->z, d->ahead_xz + HM_NX, HM_NZ * sizeof(double));
+        memcpy(d->m, d->ahead_m, sizeof d->m);
+        memcpy(d->latch, d->ahead_latch, sizeof d->latch);
+    }
+    while (t_end - d->t > reached) {
         /* the next multiple of the step level clearly ahead (within 1e-6 counts as reached);
          * levels divide step_max, so steps also end on its multiples */
         double level = fmin(d->step_max, fmax(d->step_min, d->h_next));
         double grid = (floor(d->t / level + 1e-6) + 1.0) * level;
-        double target = grid < t_end - 1e-6 * level ? grid : t_end;
+        double target = fabs(grid - t_end) <= 1e-6 * level ? t_end : grid;
+        double m_step[HM_ARR(HM_NM)], latch_step[HM_ARR(HM_ND)];
+        memcpy(m_step, d->m, sizeof m_step);
+        memcpy(latch_step, d->latch, sizeof latch_step);
         if (step_once(inst, target - d->t, level) != HM_OK) return HM_FAIL;
-        d->last_good_t = d->t;
+        d->last_good_t = fmin(d->t, t_end);
+        if (d->t - t_end > reached) {
+            d->ahead = 1;
+            d->ahead_t = d->t;
+            memcpy(d->ahead_xz, d->x, HM_NX * sizeof(double));
+            memcpy(d->ahead_xz + HM_NX, d->z, HM_NZ * sizeof(double));
+            memcpy(d->ahead_m, d->m, sizeof d->m);
+            memcpy(d->ahead_latch, d->latch, sizeof d->latch);
+            memcpy(d->m, m_step, sizeof m_step);
+            memcpy(d->latch, latch_step, sizeof latch_step);
+            return view_at(inst, t_end);
+        }
     }
     d->t = t_end;
     return HM_OK;
