@@ -8,7 +8,7 @@ the last BEATS beats with the same kernel at REFERENCE_STEP fixed steps with a N
 tolerance of 1e-10 (itself checked against IDAS at rtol 1e-9 at the end, a beat start): at
 each grid time the worst state error in each of two NORMS, then its largest value and its
 median over the window. Per norm, the coarsest of FIXED_STEPS whose largest error is at
-most error control's is timed against error control, with the fixed 2 ms default, one
+most error control's is timed against error control, with the fixed DEFAULT_STEP, one
 fmi2DoStep over 60 s each, in turn round after round.
 
     python benchmarks/bench_equal_accuracy.py [--out benchmarks/results] [--repeats 5]
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -41,11 +42,16 @@ GRID = 0.01  # s: communication interval of the accuracy runs
 BEATS = 3  # the last beats over which the trajectory error is taken
 REFERENCE_STEP = 6.25e-5  # s: 1/32 of the default step
 REFERENCE_NEWTON_TOLERANCE = 1e-10  # the default 1e-6 alone leaves about 1e-7
-FIXED_STEPS = (2e-3, 1.25e-3, 1e-3, 6.25e-4, 5e-4, 4e-4, 3.125e-4, 2.5e-4)  # s, dividing GRID
-# how a state's error is scaled: by 1 + |x_ref| (the issue's beat-start measure, which
-# magnifies errors of flows near zero), or by the state's largest |x_ref| in the window
-NORMS = {"relative": "|x - x_ref| / (1 + |x_ref|)",
-         "amplitude": "|x - x_ref| / max over the window of |x_ref|"}
+DEFAULT_STEP = 2e-3  # s
+FIXED_STEPS = (DEFAULT_STEP, 1.25e-3, 1e-3, 6.25e-4, 5e-4, 4e-4, 3.125e-4, 2.5e-4)  # dividing GRID
+# how a state's error is scaled (description, scale of the reference's rows): by 1 + |x_ref|
+# (the issue's beat-start measure, which magnifies errors of flows near zero), or by the
+# state's largest |x_ref| in the window
+NORMS: dict[str, tuple[str, Callable[[np.ndarray], np.ndarray]]] = {
+    "relative": ("|x - x_ref| / (1 + |x_ref|)", lambda ref: 1.0 + np.abs(ref)),
+    "amplitude": ("|x - x_ref| / max over the window of |x_ref|",
+                  lambda ref: np.abs(ref).max(axis=0)),
+}
 
 
 def fixed(step: float) -> dict[str, float]:
@@ -75,9 +81,8 @@ def trajectory_errors(states: np.ndarray, reference: np.ndarray,
     times of the window)."""
     difference = np.abs(states - reference)
     report = {}
-    for norm, scale in (("relative", 1.0 + np.abs(reference)),
-                        ("amplitude", np.abs(reference).max(axis=0))):
-        error = difference / scale
+    for norm, (_, scale) in NORMS.items():
+        error = difference / scale(reference)
         worst_per_time = error.max(axis=1)
         report[norm] = {"max": float(worst_per_time.max()),
                         "median": float(np.median(worst_per_time)),
@@ -90,13 +95,12 @@ def setting_name(step: float) -> str:
     return f"fixed_{step * 1e3:g}ms"
 
 
-def scenario_accuracy(name: str) -> dict:
-    """Trajectory errors of error control and of each fixed step for scenario `name`, the
-    reference's own beat-start error against IDAS, and per norm the coarsest fixed step at
-    least as accurate as error control (None if none of FIXED_STEPS is)."""
-    model = load_model(name)
-    fmu, names = kernel_of(model), list(model.dae.x_names)
-    parameters = parameter_values(model)
+def scenario_accuracy(name: str, fmu: Path, parameters: dict[str, float],
+                      names: list[str]) -> dict:
+    """Trajectory errors of error control and of each fixed step for scenario `name` (its
+    kernel `fmu`, parameter values, state names), the reference's own beat-start error
+    against IDAS, and per norm the coarsest fixed step at least as accurate as error control
+    (None if none of FIXED_STEPS is)."""
     first = round((ACCURACY_SECONDS - BEATS * 60.0 / parameters["HR"]) / GRID)
 
     def errors_of(settings: dict[str, float]) -> dict[str, dict[str, float | str]]:
@@ -124,13 +128,13 @@ def main() -> None:
     args = parser.parse_args()
     report: dict = {"accuracy_seconds": ACCURACY_SECONDS, "grid_s": GRID, "beats": BEATS,
                     "reference_step_s": REFERENCE_STEP, "error_control_settings": ADAPTIVE,
-                    "norms": NORMS}
+                    "norms": {norm: text for norm, (text, _) in NORMS.items()}}
     for name in ("normal", "lvad"):
-        accuracy = scenario_accuracy(name)
         model = load_model(name)
         fmu, parameters = kernel_of(model), parameter_values(model)
-        steps = {2e-3} | {step for step in accuracy["coarsest_fixed_step_as_accurate_s"].values()
-                          if step is not None}
+        accuracy = scenario_accuracy(name, fmu, parameters, list(model.dae.x_names))
+        matched = accuracy["coarsest_fixed_step_as_accurate_s"].values()
+        steps = {DEFAULT_STEP} | {step for step in matched if step is not None}
         jobs = {"error_control": (kernel_job(fmu, {**parameters, **ADAPTIVE}), args.repeats)}
         jobs |= {setting_name(step): (kernel_job(fmu, {**parameters, **fixed(step)}),
                                       args.repeats) for step in sorted(steps, reverse=True)}

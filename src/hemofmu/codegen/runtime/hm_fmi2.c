@@ -173,6 +173,16 @@ int ensure_current(hm_instance *inst) {
     return hm_refresh(inst);
 }
 
+/* where a settable variable (parameter, solver setting, input: r < HM_VR_Y) is held */
+static double *settable(hm_data *d, fmi2ValueReference r) {
+    if (r < HM_VR_SOLVER) return &d->p[r - HM_VR_P];
+    if (r == HM_VR_STEP_MIN) return &d->step_min;
+    if (r == HM_VR_STEP_MAX) return &d->step_max;
+    if (r == HM_VR_TOL) return &d->tolerance;
+    if (r == HM_VR_ERR_TOL) return &d->error_tolerance;
+    return &d->u[r - HM_VR_U];
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                        fmi2Real value[]) {
     hm_instance *inst = c;
@@ -182,12 +192,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     hm_derivatives(inst);
     for (size_t i = 0; i < n; i++) {
         fmi2ValueReference r = vr[i];
-        if (r < HM_VR_SOLVER) value[i] = inst->d.p[r - HM_VR_P];
-        else if (r == HM_VR_STEP_MIN) value[i] = inst->d.step_min;
-        else if (r == HM_VR_STEP_MAX) value[i] = inst->d.step_max;
-        else if (r == HM_VR_TOL) value[i] = inst->d.tolerance;
-        else if (r == HM_VR_ERR_TOL) value[i] = inst->d.error_tolerance;
-        else if (r < HM_VR_Y) value[i] = inst->d.u[r - HM_VR_U];
+        if (r < HM_VR_Y) value[i] = *settable(&inst->d, r);
         else if (r < HM_VR_X) value[i] = inst->y[r - HM_VR_Y];
         else if (r < HM_VR_DX) value[i] = inst->d.x[r - HM_VR_X];
         else if (r < HM_VR_STATS) value[i] = inst->xdot[r - HM_VR_DX];
@@ -279,12 +284,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
      * point) leaves the solver's state alone: the step taken past the point, the factors */
     for (size_t i = 0; i < n; i++) {
         fmi2ValueReference r = vr[i];
-        double *slot = r < HM_VR_SOLVER ? &inst->d.p[r - HM_VR_P]
-                       : r == HM_VR_STEP_MIN ? &inst->d.step_min
-                       : r == HM_VR_STEP_MAX ? &inst->d.step_max
-                       : r == HM_VR_TOL ? &inst->d.tolerance
-                       : r == HM_VR_ERR_TOL ? &inst->d.error_tolerance
-                       : &inst->d.u[r - HM_VR_U];
+        double *slot = settable(&inst->d, r);
         if (*slot == value[i]) continue;
         if (r < HM_VR_SOLVER) inst->p_changed[r - HM_VR_P] = 1;
         *slot = value[i];

@@ -640,6 +640,30 @@ static int view_at(hm_instance *inst, double t) {
     return hm_solve_z(inst);
 }
 
+/* keep the point the last step ended at aside (d then shows a point inside that step),
+ * with the modes and latches after it; d's modes and latches go back to those the step
+ * was taken in */
+static void keep_ahead(hm_data *d, const double *m_step, const double *latch_step) {
+    d->ahead = 1;
+    d->ahead_t = d->t;
+    memcpy(d->ahead_xz, d->x, HM_NX * sizeof(double));
+    memcpy(d->ahead_xz + HM_NX, d->z, HM_NZ * sizeof(double));
+    memcpy(d->ahead_m, d->m, sizeof d->m);
+    memcpy(d->ahead_latch, d->latch, sizeof d->latch);
+    memcpy(d->m, m_step, sizeof d->m);
+    memcpy(d->latch, latch_step, sizeof d->latch);
+}
+
+/* go on from the point kept aside */
+static void resume_ahead(hm_data *d) {
+    d->ahead = 0;
+    d->t = d->ahead_t;
+    memcpy(d->x, d->ahead_xz, HM_NX * sizeof(double));
+    memcpy(d->z, d->ahead_xz + HM_NX, HM_NZ * sizeof(double));
+    memcpy(d->m, d->ahead_m, sizeof d->m);
+    memcpy(d->latch, d->ahead_latch, sizeof d->latch);
+}
+
 /* Advance to the communication point t_end. Steps end on multiples of their level (so of
  * step_max) and on events, not on communication points: a step that ends past t_end is kept
  * and t_end's values are read off its collocation polynomial, with the modes and latches
@@ -653,12 +677,7 @@ int hm_advance(hm_instance *inst, double t_end) {
     if (hm_refresh(inst) != HM_OK) return HM_FAIL;
     if (d->ahead) {
         if (d->ahead_t - t_end >= -reached) return view_at(inst, t_end);
-        d->ahead = 0;
-        d->t = d->ahead_t;
-        memcpy(d->x, d->ahead_xz, HM_NX * sizeof(double));
-        memcpy(d->z, d->ahead_xz + HM_NX, HM_NZ * sizeof(double));
-        memcpy(d->m, d->ahead_m, sizeof d->m);
-        memcpy(d->latch, d->ahead_latch, sizeof d->latch);
+        resume_ahead(d);
     }
     while (t_end - d->t > reached) {
         /* the next multiple of the step level clearly ahead (within 1e-6 counts as reached);
@@ -666,22 +685,19 @@ int hm_advance(hm_instance *inst, double t_end) {
         double level = fmin(d->step_max, fmax(d->step_min, d->h_next));
         double grid = (floor(d->t / level + 1e-6) + 1.0) * level;
         double target = fabs(grid - t_end) <= 1e-6 * level ? t_end : grid;
+        /* a step that may end past t_end: its modes and latches, for t_end */
+        int past = target > t_end;
         double m_step[HM_ARR(HM_NM)], latch_step[HM_ARR(HM_ND)];
-        memcpy(m_step, d->m, sizeof m_step);
-        memcpy(latch_step, d->latch, sizeof latch_step);
+        if (past) {
+            memcpy(m_step, d->m, sizeof m_step);
+            memcpy(latch_step, d->latch, sizeof latch_step);
+        }
         if (step_once(inst, target - d->t, level) != HM_OK) return HM_FAIL;
-        d->last_good_t = fmin(d->t, t_end);
-        if (d->t - t_end > reached) {
-            d->ahead = 1;
-            d->ahead_t = d->t;
-            memcpy(d->ahead_xz, d->x, HM_NX * sizeof(double));
-            memcpy(d->ahead_xz + HM_NX, d->z, HM_NZ * sizeof(double));
-            memcpy(d->ahead_m, d->m, sizeof d->m);
-            memcpy(d->ahead_latch, d->latch, sizeof d->latch);
-            memcpy(d->m, m_step, sizeof m_step);
-            memcpy(d->latch, latch_step, sizeof latch_step);
+        if (past && d->t - t_end > reached) {
+            keep_ahead(d, m_step, latch_step);
             return view_at(inst, t_end);
         }
+        d->last_good_t = d->t;
     }
     d->t = t_end;
     return HM_OK;
