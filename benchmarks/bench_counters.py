@@ -34,8 +34,8 @@ from bench_speed import (
 
 from hemofmu.codegen.variables import SOLVER_STATISTICS
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.output.files import json_writer, write_outputs
 
@@ -48,7 +48,7 @@ COUNTERS = tuple(name for name, _ in SOLVER_STATISTICS)
 def counters_per_second(name: str) -> dict[str, float]:
     """The kernel's solver statistics per simulated second over COUNTED s of a scenario."""
     model = load_model(name)
-    runner = FmuInstance(kernel_of(model), start_values=parameter_values(model))
+    runner = FmuInstance(kernel_fmu(model), start_values=parameter_values(model))
     try:
         runner.step_to(COUNTED)
         values = runner.get(list(COUNTERS))
@@ -81,7 +81,7 @@ def wall_clock() -> dict[str, float | str]:
     the ratios (medians of the ratios within a round)."""
     model = load_model("normal")
     case = "closedLoopHeart_withCoronaries"
-    jobs = {"kernel": (kernel_job(kernel_of(model), parameter_values(model)), 3),
+    jobs = {"kernel": (kernel_job(kernel_fmu(model), parameter_values(model)), 3),
             "idas": (reference_job(), 1)}
     if (SVZEROD_CASES / f"{case}.json").exists():
         jobs["svzerod"] = (svzerod_job(case, 1000), 3)

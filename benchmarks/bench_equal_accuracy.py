@@ -33,8 +33,8 @@ from bench_speed import (
 )
 
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.output.files import json_writer, write_outputs
 
@@ -131,7 +131,7 @@ def main() -> None:
                     "norms": {norm: text for norm, (text, _) in NORMS.items()}}
     for name in ("normal", "lvad"):
         model = load_model(name)
-        fmu, parameters = kernel_of(model), parameter_values(model)
+        fmu, parameters = kernel_fmu(model), parameter_values(model)
         accuracy = scenario_accuracy(name, fmu, parameters, list(model.dae.x_names))
         matched = accuracy["coarsest_fixed_step_as_accurate_s"].values()
         steps = {DEFAULT_STEP} | {step for step in matched if step is not None}

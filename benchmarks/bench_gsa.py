@@ -19,14 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.output.files import json_writer, write_outputs
-from hemofmu.studies.choices import DEFAULT_INDICES
 from hemofmu.studies.engine import Job, dask_client, run_design
-from hemofmu.studies.evaluate import run_sample
 from hemofmu.studies.ranges import load_ranges
+from hemofmu.studies.sample_run import run_sample
+from hemofmu.studies.study_options import DEFAULT_INDICES
 
 
 def design(n: int, seed: int) -> tuple[tuple[str, ...], np.ndarray]:
@@ -43,7 +43,7 @@ def serial(names: tuple[str, ...], values: np.ndarray) -> float:
     started = time.perf_counter()
     model = load_model("normal")
     messages: list[str] = []
-    runner = FmuInstance(kernel_of(model), start_values=parameter_values(model), messages=messages)
+    runner = FmuInstance(kernel_fmu(model), start_values=parameter_values(model), messages=messages)
     for row in values:
         run_sample(runner, messages, model, dict(zip(names, row, strict=True)), DEFAULT_INDICES)
     runner.close()

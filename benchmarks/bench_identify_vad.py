@@ -11,8 +11,8 @@ import time
 from pathlib import Path
 
 from hemofmu.output.files import json_writer, write_outputs
-from hemofmu.vad.experiment import mean_scores, run_experiment
 from hemofmu.vad.figures import write_figures
+from hemofmu.vad.identification_study import mean_scores, run_identification_study
 
 TARGET_SECONDS = 60.0
 
@@ -24,9 +24,9 @@ def main() -> None:
     parser.add_argument("--out", default="benchmarks/results")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="hemofmu-bench-") as scratch:
-        run_experiment(None, Path(scratch) / "warm")  # compiles the unit kernels once
+        run_identification_study(None, Path(scratch) / "warm")  # compiles the unit kernels once
         started = time.perf_counter()
-        run = run_experiment(None, Path(scratch) / "timed")
+        run = run_identification_study(None, Path(scratch) / "timed")
         write_figures(run, Path(scratch))
         seconds = time.perf_counter() - started
     report = {"seconds": seconds, "target_seconds": TARGET_SECONDS,

@@ -30,9 +30,9 @@ from hemofmu.solve.shooting import (
     final_parameters,
     period_beats,
     period_end,
+    run_beats,
     scaled_residual,
     shoot,
-    simulate_beats,
     start_state,
 )
 
@@ -44,7 +44,7 @@ def steady_indices(model: Model, solver: ReferenceSolver, s: State) -> dict[str,
     """The summary indices over whole common periods (>= WARMUP_BEATS beats) from s."""
     period = period_beats(model, s.p)
     beats = -(-WARMUP_BEATS // period) * period
-    _, result = simulate_beats(model, solver, s, beats, Experiment(duration=math.inf))
+    _, result = run_beats(model, solver, s, beats, Experiment(duration=math.inf))
     summary = summarize(result, model.dae.index_groups)
     return {k: float(v) for k, v in summary.items()
             if isinstance(v, float) and k not in ("periodic_change", "blood_volume_drift_ml")}

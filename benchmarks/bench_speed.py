@@ -31,15 +31,15 @@ from fmpy import simulate_fmu
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import kernel_of, scenario_spec
-from hemofmu.fmu.simulate import parameter_values
-from hemofmu.fmu.simulate import simulate_fmu as simulate_kernel
+from hemofmu.fmu.kernel_fmu import kernel_fmu, scenario_spec
+from hemofmu.fmu.run_fmu import parameter_values
+from hemofmu.fmu.run_fmu import run_fmu as simulate_kernel
 from hemofmu.model import load_model
 from hemofmu.output.files import json_writer, write_outputs
 from hemofmu.output.locked import NOT_LOCKED
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
-from hemofmu.solve.reference import simulate
+from hemofmu.solve.reference import run_reference
 
 # svZeroDSolver's two closed-loop test cases (BSD licence beside them), kept in the repository
 # so that every clone times them
@@ -120,7 +120,7 @@ def reference_job() -> Job:
     model = load_model("normal")
 
     def work() -> float:
-        simulate(model, Experiment(duration=SIMULATED, until_periodic=False))
+        run_reference(model, Experiment(duration=SIMULATED, until_periodic=False))
         return SIMULATED
     return lambda: stopwatch(work)
 
@@ -169,9 +169,9 @@ def index_deviation(name: str, settings: dict[str, float]) -> dict[str, float | 
     for label, interval in (("", FINE_GRID), ("_default_grid", Experiment.output_interval)):
         experiment = Experiment(duration=ACCURACY_SECONDS, until_periodic=False,
                                 output_interval=interval)
-        kernel = summarize(simulate_kernel(model, kernel_of(model), experiment, None, settings),
+        kernel = summarize(simulate_kernel(model, kernel_fmu(model), experiment, None, settings),
                            model.dae.index_groups)
-        reference = summarize(simulate(model, experiment), model.dae.index_groups)
+        reference = summarize(run_reference(model, experiment), model.dae.index_groups)
         worst, where, drift = worst_deviation(kernel, reference)
         report |= {f"max_relative_index_deviation{label}": worst, f"at{label}": where,
                    f"drift_difference_ml{label}": drift}
@@ -182,9 +182,9 @@ def beat_start_error(name: str, settings: dict[str, float]) -> float:
     """Largest state error |x - x_ref| / (1 + |x_ref|) of the kernel after ACCURACY_SECONDS
     s (a beat start) of one fmi2DoStep, against IDAS at rtol 1e-9."""
     model = load_model(name)
-    reference = simulate(model, Experiment(duration=ACCURACY_SECONDS, until_periodic=False))
+    reference = run_reference(model, Experiment(duration=ACCURACY_SECONDS, until_periodic=False))
     expected = np.array([reference.signals[x][-1] for x in model.dae.x_names])
-    runner = FmuInstance(kernel_of(model), start_values={**parameter_values(model), **settings})
+    runner = FmuInstance(kernel_fmu(model), start_values={**parameter_values(model), **settings})
     runner.step_to(ACCURACY_SECONDS)
     states = runner.get(model.dae.x_names)
     runner.close()

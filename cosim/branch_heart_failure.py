@@ -24,7 +24,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from hemofmu.codegen.build import build_fmu
-from hemofmu.fmu.kernel import scenario_spec
+from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.output.plots import finish
 

@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from hemofmu.demo.fig5 import fig5
-from hemofmu.fmu.scenario_run import run_scenario
+from hemofmu.run.scenario import run_scenario
 
 
 def main() -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.coupling import Fmus, compare
-from hemofmu.fmu.kernel import scenario_spec
+from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
 from hemofmu.solve.periodic import common_period_beats

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from hemofmu.fmu.scenario_run import Run, run_scenario
 from hemofmu.model.scenarios import models_root
+from hemofmu.run.scenario import Run, run_scenario
 
 
 def replace_once(path: Path, old: str, new: str) -> None:

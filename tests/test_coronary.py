@@ -15,10 +15,10 @@ from hemofmu.components.base import Scope
 from hemofmu.components.coronary import V_FLOOR, CoronaryCirculation
 from hemofmu.demo.fig5 import PERFUSION_LEVELS, fig5
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu.scenario_run import Run
+from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
+from hemofmu.run.scenario import Run
 
 VALUES = {"R_lca": 1.8, "R_lcx1": 33.0, "R_lad1": 30.0, "R_lcx2": 12.0, "R_lad2": 11.0,
           "C_lcx": 0.025, "C_lad": 0.03, "k_sqz": 0.75,

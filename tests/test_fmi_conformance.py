@@ -27,7 +27,7 @@ from fmpy.fmi2 import (
 )
 
 from hemofmu.fmu.instance import collecting_callbacks
-from hemofmu.fmu.kernel import kernel_of
+from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
 
@@ -61,14 +61,14 @@ class Unzipped:
 
 @pytest.fixture(scope="module")
 def normal() -> Iterator[Unzipped]:
-    unzipped = Unzipped(kernel_of(load_model("normal")))
+    unzipped = Unzipped(kernel_fmu(load_model("normal")))
     yield unzipped
     shutil.rmtree(unzipped.folder, ignore_errors=True)
 
 
 @pytest.fixture(scope="module")
 def coronary_me() -> Iterator[Unzipped]:
-    unzipped = Unzipped(kernel_of(load_model("coronary", folder=UNITS), ("me",)))
+    unzipped = Unzipped(kernel_fmu(load_model("coronary", folder=UNITS), ("me",)))
     yield unzipped
     shutil.rmtree(unzipped.folder, ignore_errors=True)
 
@@ -168,7 +168,7 @@ def status_of(call: Callable[[], object]) -> int:
 
 def test_a_discarded_step_leaves_the_step_failed_state_and_names_the_change(
         messages: list[str]) -> None:
-    pump = Unzipped(kernel_of(load_model("polvad", folder=UNITS)))
+    pump = Unzipped(kernel_fmu(load_model("polvad", folder=UNITS)))
     slave = initialized(pump.slave("failing", collecting_callbacks(messages)))
     slave.doStep(0.0, 1.0)
     good = slave.getFMUstate()

@@ -14,15 +14,14 @@ from fmpy.validation import validate_fmu
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu.simulate import HEART_PHASE, result_from_fmpy
-from hemofmu.fmu.simulate import simulate_fmu as run_fmu
+from hemofmu.fmu.kernel_fmu import scenario_spec
+from hemofmu.fmu.run_fmu import HEART_PHASE, result_from_fmpy, run_fmu
 from hemofmu.model import load_model
 from hemofmu.model.parameters import Entry
 from hemofmu.model.scenarios import Event
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
-from hemofmu.solve.reference import simulate
+from hemofmu.solve.reference import run_reference
 
 SCENARIOS = ("normal", "lhf", "rhf")
 ERROR_CONTROL = {"solver.step_min": 1e-5, "solver.step_max": 1e-2}
@@ -39,7 +38,7 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def references() -> dict[str, dict]:
-    return {name: summarize(simulate(load_model(name),
+    return {name: summarize(run_reference(load_model(name),
                                      Experiment(duration=DURATION, until_periodic=False)),
                             GROUPS)
             for name in SCENARIOS}
@@ -187,7 +186,7 @@ def test_values_set_inside_a_step_hold_from_that_point(fmus: dict[str, Path]) ->
     parameter event; setting a value unchanged keeps the step taken past the point."""
     model = load_model("normal")
     event = Event(1.503, "Emax_lv", Entry(0.8, "mmHg/ml", "test", "test"))
-    reference = simulate(model, Experiment(duration=3.0, until_periodic=False,
+    reference = run_reference(model, Experiment(duration=3.0, until_periodic=False,
                                            events=(event,)))
     runner = FmuInstance(fmus["normal"])
     runner.step_to(1.503)
@@ -317,7 +316,7 @@ def test_error_controlled_steps_match_the_reference_at_a_beat_start(
     """Error control on (steps 1e-5 to 10 ms), one doStep to the 5th beat start (75 bpm):
     states within 1e-5 of IDAS."""
     model = load_model("normal")
-    reference = simulate(model, Experiment(duration=4.0, until_periodic=False))
+    reference = run_reference(model, Experiment(duration=4.0, until_periodic=False))
     runner = FmuInstance(fmus["normal"], start_values={"solver.step_min": 1e-5,
                                                      "solver.step_max": 1e-2})
     runner.step_to(4.0)

@@ -11,8 +11,8 @@ import pytest
 
 from hemofmu.cli import main
 from hemofmu.errors import InputError
-from hemofmu.vad.experiment import run_experiment
 from hemofmu.vad.fuzzy_unit import stored_model
+from hemofmu.vad.identification_study import run_identification_study
 from hemofmu.vad.measurements import load_folder
 from hemofmu.vad.rig import DATA
 
@@ -51,4 +51,4 @@ def test_identify_vad_runs_on_a_user_folder(tmp_path: Path) -> None:
 def test_too_few_series_are_refused(tmp_path: Path) -> None:
     data = user_folder(tmp_path / "measured", ["dP190", "dP240", "dP290"])
     with pytest.raises(InputError, match="need at least 4"):
-        run_experiment(data, tmp_path / "out")
+        run_identification_study(data, tmp_path / "out")

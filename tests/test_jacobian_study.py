@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hemofmu.fmu.scenario_run import Run
+from hemofmu.run.scenario import Run
 from hemofmu.solve.reference import ReferenceSolver
 from hemofmu.studies.jacobian import (
     consistent_points,

@@ -10,10 +10,10 @@ import pytest
 
 from hemofmu.cli import main
 from hemofmu.codegen.cache import cache_folder, cached_kernels, clear_cache, model_key
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.settings import parse_settings
+from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
+from hemofmu.run.settings import parse_settings
 
 
 @pytest.fixture
@@ -31,10 +31,10 @@ def test_the_key_follows_the_equations_not_the_values() -> None:
 
 def test_a_kernel_is_built_once_and_cleared(private_cache: Path) -> None:
     unit = load_model("coronary", folder=UNITS)
-    first = kernel_of(unit)
+    first = kernel_fmu(unit)
     assert first.parent == cache_folder() == private_cache
     built = first.stat().st_mtime_ns
-    assert kernel_of(unit.with_values({"R_ven": 5.0})) == first
+    assert kernel_fmu(unit.with_values({"R_ven": 5.0})) == first
     assert first.stat().st_mtime_ns == built
     assert cached_kernels() == [first]
     assert clear_cache() == 1 and not first.exists()

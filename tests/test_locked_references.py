@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from hemofmu.fmu.scenario_run import Run, run_scenario
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.locked import (
     README_BEGIN,
@@ -18,6 +17,7 @@ from hemofmu.output.locked import (
     mismatches,
     readme_table,
 )
+from hemofmu.run.scenario import Run, run_scenario
 
 ROOT = Path(__file__).parents[1]
 LOCKED = load_locked(ROOT / "tests" / "reference")

@@ -12,8 +12,8 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 
 SCENARIOS = sorted(p.stem for p in (Path(__file__).parents[1] / "models/scenarios").glob("*.toml"))
@@ -31,7 +31,7 @@ def test_every_parameter_declares_bounds_around_its_value(scenario: str) -> None
 
 def test_model_description_has_the_bounds_and_the_fmu_refuses_outside() -> None:
     model = load_model("normal")
-    fmu = kernel_of(model)
+    fmu = kernel_fmu(model)
     variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
     assert float(variables["CC.P_venoff"].max) == 50.0
     assert float(variables["CC.P_venoff"].min) == -50.0

@@ -11,7 +11,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hemofmu.fmu.scenario_run import Run
+from hemofmu.run.scenario import Run
 
 SCENARIOS = ("normal", "lhf", "rhf")
 VALVES = {"Q_mi": "LH.mitral_valve.open", "Q_ao": "LH.aortic_valve.open",

@@ -10,8 +10,8 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.vad.fuzzy_unit import fmu_free_run, stored_model
 from hemofmu.vad.identify import decimated, free_run
 from hemofmu.vad.measurements import Series, load_series
@@ -22,7 +22,7 @@ SECONDS = 4.0  # of the verification series
 
 def test_fuzzy_fmu_validates_and_equals_the_python_free_run() -> None:
     unit, model = stored_model()
-    fmu = kernel_of(unit, ("cs", "me"))
+    fmu = kernel_fmu(unit, ("cs", "me"))
     assert not validate_fmu(str(fmu))
     full = decimated(load_series(DATA / "dP215.csv"), model.factor)
     rows = full.t < SECONDS

@@ -11,7 +11,7 @@ from fmpy.fmi1 import FMICallException
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import scenario_spec
+from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.fmu.pump_control_loop import driver_ranges, run_pump_control
 from hemofmu.fmu.pump_controller import (
     BeatReading,

@@ -15,13 +15,13 @@ from hemofmu.codegen.build import FmuSpec, build_fmu
 from hemofmu.components.base import Scope
 from hemofmu.components.pump_monitor import FULL_MARGIN, PumpBeatMonitor
 from hemofmu.errors import InputError
-from hemofmu.fmu.simulate import simulate_fmu
+from hemofmu.fmu.run_fmu import run_fmu
 from hemofmu.model import load_model
 from hemofmu.model.netlist import load_netlist
 from hemofmu.model.network import flatten
 from hemofmu.model.scenarios import UNITS, models_root
 from hemofmu.solve.experiment import Experiment
-from hemofmu.solve.reference import simulate
+from hemofmu.solve.reference import run_reference
 from hemofmu.solve.result import Result
 
 MONITOR = "VAD.monitor"
@@ -31,7 +31,7 @@ RUN = Experiment(duration=6.3, until_periodic=False)  # not on an onset (every 6
 @pytest.fixture(scope="module")
 def pump() -> tuple:
     model = load_model("polvad", folder=UNITS)
-    return model, simulate(model, RUN)
+    return model, run_reference(model, RUN)
 
 
 def onset_indices(result: Result) -> np.ndarray:
@@ -67,7 +67,7 @@ def test_fmu_latches_what_the_reference_latches(pump: tuple, tmp_path: Path) -> 
     model, reference = pump
     fmu = build_fmu(FmuSpec(model.dae, model.parameters, "polvad_monitor", "pump"),
                     tmp_path / "pump.fmu")
-    kernel = simulate_fmu(model, fmu, RUN)
+    kernel = run_fmu(model, fmu, RUN)
     for name in ("stroke_volume_beat_vad", f"{MONITOR}.onsets"):
         assert kernel[name][-1] == pytest.approx(reference[name][-1], rel=1e-4)
     assert kernel["full_empty_beat_vad"][-1] == reference["full_empty_beat_vad"][-1]

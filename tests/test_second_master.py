@@ -12,7 +12,7 @@ from libcosimpy.CosimObserver import CosimObserver
 from libcosimpy.CosimSlave import CosimLocalSlave
 
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import kernel_of
+from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS, load_scenario, scenario_names
 
@@ -51,7 +51,7 @@ def libcosim_outputs(fmu: str, references: list[int]) -> np.ndarray:
 @pytest.mark.parametrize("netlist", sorted(shipped()))
 def test_libcosim_and_fmpy_agree(netlist: str) -> None:
     name, folder = shipped()[netlist]
-    fmu = kernel_of(load_model(name, folder=folder))
+    fmu = kernel_fmu(load_model(name, folder=folder))
     runner = FmuInstance(fmu)
     try:
         outputs = [v for v in runner.description.modelVariables if v.causality == "output"]

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from hemofmu.cli import main
-from hemofmu.fmu.scenario_run import Run
 from hemofmu.model import load_model
+from hemofmu.run.scenario import Run
 from hemofmu.studies.sensitivity import central_differences, sensitivity_study
 
 CHECKED_PARAMETERS = ["Emax_lv", "LH.ventricle.V0", "blood_volume", "pacemaker.HR",

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from hemofmu.cli import main
-from hemofmu.fmu.scenario_run import Run, run_scenario
 from hemofmu.model import load_model
+from hemofmu.run.scenario import Run, run_scenario
 from hemofmu.solve import shooting
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.periodic import moving_states
 from hemofmu.solve.reference import ReferenceSolver, ReferenceStepper, SimulationError
-from hemofmu.solve.shooting import Sensitivities, beat_map, shoot, simulate_beats
+from hemofmu.solve.shooting import Sensitivities, beat_map, run_beats, shoot
 
 MAIN_INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg",
                 "lv_ejection_fraction")
@@ -25,7 +25,7 @@ def test_monodromy_matches_central_differences() -> None:
     model, experiment = load_model("normal"), Experiment(duration=np.inf)
     solver = ReferenceSolver(model.dae, experiment.rtol, experiment.atol)
     start = shooting.start_state(model, solver, model.parameters)
-    stepper, _ = simulate_beats(model, solver, start, 5, experiment)
+    stepper, _ = run_beats(model, solver, start, 5, experiment)
     s, t_end = stepper.s, stepper.s.t + 0.8
     moving = moving_states(model.dae)
     _, total = beat_map(solver, Sensitivities(solver), s, t_end, experiment)

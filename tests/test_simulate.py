@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hemofmu.fmu.scenario_run import Run
 from hemofmu.model import Model, load_model
 from hemofmu.model.parameters import Entry
 from hemofmu.model.scenarios import Event
+from hemofmu.run.scenario import Run
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
-from hemofmu.solve.reference import simulate
+from hemofmu.solve.reference import run_reference
 
 VALVE_MODES = ("LH.mitral_valve.open", "LH.aortic_valve.open", "RH.tricuspid_valve.open",
                "RH.pulmonary_valve.open")
@@ -23,14 +23,14 @@ def normal() -> Model:
 
 
 def final_state(model: Model, output_interval: float, duration: float = 1.6) -> np.ndarray:
-    result = simulate(model, Experiment(duration=duration, until_periodic=False,
+    result = run_reference(model, Experiment(duration=duration, until_periodic=False,
                                         output_interval=output_interval))
     assert result.t[-1] == pytest.approx(duration)
     return np.array([result[name][-1] for name in model.dae.x_names])
 
 
 def test_fixed_duration_run_stops_at_the_duration(normal: Model) -> None:
-    result = simulate(normal, Experiment(duration=1.7, until_periodic=False))
+    result = run_reference(normal, Experiment(duration=1.7, until_periodic=False))
     assert result.t[0] == 0.0
     assert result.t[-1] == pytest.approx(1.7)
     assert np.all(np.diff(result.t) >= 0.0)
@@ -69,7 +69,7 @@ def test_located_switches_sit_on_the_guard_zero(normal_reference: Run) -> None:
 
 def test_parameter_event_changes_the_heart_rate(normal: Model) -> None:
     event = Event(1.0, "HR", Entry(100.0, "1/min", "test", "test"))
-    result = simulate(normal, Experiment(duration=3.0, until_periodic=False, events=(event,)))
+    result = run_reference(normal, Experiment(duration=3.0, until_periodic=False, events=(event,)))
     assert len(result.parameter_events) == 1
     time, name, value = result.parameter_events[0]
     assert (time, name, value) == (pytest.approx(1.0), "HR", 100.0)
@@ -79,6 +79,6 @@ def test_parameter_event_changes_the_heart_rate(normal: Model) -> None:
 
 
 def test_summary_needs_a_complete_beat(normal: Model) -> None:
-    result = simulate(normal, Experiment(duration=0.5, until_periodic=False))
+    result = run_reference(normal, Experiment(duration=0.5, until_periodic=False))
     with pytest.raises(ValueError, match="no complete beat"):
         summarize(result, normal.dae.index_groups)

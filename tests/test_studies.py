@@ -19,13 +19,13 @@ import pytest
 from hemofmu.cli import main
 from hemofmu.errors import InputError
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.studies import engine
-from hemofmu.studies.evaluate import run_sample
 from hemofmu.studies.gsa import Study, analyse, counts, sampled
 from hemofmu.studies.ranges import DEFAULT_RELATIVE, load_ranges, robustness_ranges
+from hemofmu.studies.sample_run import run_sample
 
 INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg")
 SMALL = '[relative]\nrange = 0.2\nnames = ["HR", "Emax_lv", "blood_volume"]\n'
@@ -76,7 +76,7 @@ def test_ranges_file_and_defaults(tmp_path: Path) -> None:
 def test_a_sample_is_ok_refused_or_failed_as_data() -> None:
     model = load_model("normal")
     messages: list[str] = []
-    runner = FmuInstance(kernel_of(model), start_values=parameter_values(model), messages=messages)
+    runner = FmuInstance(kernel_fmu(model), start_values=parameter_values(model), messages=messages)
     try:
         ok = run_sample(runner, messages, model, {}, INDICES)
         again = run_sample(runner, messages, model, {}, INDICES)

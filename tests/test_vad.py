@@ -13,7 +13,7 @@ from fmpy.validation import validate_fmu
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.components.base import Component, Scope
-from hemofmu.components.vad import (
+from hemofmu.components.polvad import (
     P_ATM,
     Q_EPS,
     TAU_CLOSE,
@@ -24,13 +24,13 @@ from hemofmu.components.vad import (
 )
 from hemofmu.fmu.coupling import Fmus, compare
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import scenario_spec
-from hemofmu.fmu.scenario_run import Run
+from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
+from hemofmu.run.scenario import Run
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.periodic import common_period_beats
-from hemofmu.solve.reference import simulate
+from hemofmu.solve.reference import run_reference
 
 
 class Evaluated:
@@ -155,7 +155,7 @@ def test_apical_lvad_unloads_more_and_bivad_supports_both_sides(
 
 def test_pump_unit_fmu_matches_the_reference(tmp_path: Path) -> None:
     model = load_model("polvad", folder=UNITS)
-    reference = simulate(model, Experiment(duration=12.0, until_periodic=False,
+    reference = run_reference(model, Experiment(duration=12.0, until_periodic=False,
                                            output_interval=1e-3))
     runner = FmuInstance(build_fmu(scenario_spec(model), tmp_path / "pump.fmu"))
     rows = []

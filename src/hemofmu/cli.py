@@ -13,7 +13,7 @@ from hemofmu.codegen.build import BuildError
 from hemofmu.errors import InputError
 from hemofmu.model.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
 from hemofmu.solve.reference import SimulationError
-from hemofmu.studies.commands import add_study_commands
+from hemofmu.studies.cli_commands import add_study_commands
 
 TABLE_KEYS = (
     ("cardiac_output_l_min", "cardiac output", "L/min"),
@@ -49,7 +49,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Simulate one scenario and write its outputs."""
-    from hemofmu.fmu.scenario_run import run_scenario, write_run
+    from hemofmu.run.scenario import run_scenario, write_run
 
     run = run_scenario(args.scenario, args.duration, solver=args.solver,
                        settings=tuple(args.set), steady=args.steady)
@@ -63,7 +63,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_build_fmu(args: argparse.Namespace) -> int:
     """Generate, compile and zip the FMU of a scenario."""
     from hemofmu.codegen.build import build_fmu
-    from hemofmu.fmu.kernel import scenario_spec
+    from hemofmu.fmu.kernel_fmu import scenario_spec
     from hemofmu.model import load_model
 
     folder = UNITS if args.scenario in scenario_names(folder=UNITS) else SCENARIOS
@@ -100,12 +100,16 @@ def cmd_identify_vad(args: argparse.Namespace) -> int:
     """The POLVAD identification experiment: fuzzy ARX model, table, Figs. 8-10."""
     from hemofmu.model.scenarios import models_root
     from hemofmu.output.files import json_writer, write_outputs
-    from hemofmu.vad.experiment import comparison_table, per_series_table, run_experiment
     from hemofmu.vad.figures import write_figures
+    from hemofmu.vad.identification_study import (
+        comparison_table,
+        per_series_table,
+        run_identification_study,
+    )
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    run = run_experiment(Path(args.data) if args.data else None, out,
+    run = run_identification_study(Path(args.data) if args.data else None, out,
                          models_root() if args.write else None)
     report = {k: v for k, v in run.items() if k not in ("flows", "series", "identified")}
     table = comparison_table(report) + "\n\n" + per_series_table(report) + "\n"
@@ -138,8 +142,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_jacobian(args: argparse.Namespace) -> int:
     """Linearise a scenario over its last steady beat; write jacobian.json and the figure."""
-    from hemofmu.fmu.scenario_run import run_scenario
     from hemofmu.output.files import json_writer, write_outputs
+    from hemofmu.run.scenario import run_scenario
     from hemofmu.studies.jacobian import linearise_last_beat, plot_time_constants, summary
 
     linearisation = linearise_last_beat(run_scenario(args.scenario, solver=args.solver))
@@ -217,7 +221,6 @@ def cmd_cache(args: argparse.Namespace) -> int:
 
 def cmd_lock_references(args: argparse.Namespace) -> int:
     """Re-run scenarios with the reference solver; store their summaries and the README table."""
-    from hemofmu.fmu.scenario_run import run_scenario
     from hemofmu.model.scenarios import models_root
     from hemofmu.output.locked import (
         load_locked,
@@ -225,6 +228,7 @@ def cmd_lock_references(args: argparse.Namespace) -> int:
         replace_between_markers,
         write_locked,
     )
+    from hemofmu.run.scenario import run_scenario
 
     names = args.scenarios or scenario_names()
     unknown = sorted(set(names) - set(scenario_names()))

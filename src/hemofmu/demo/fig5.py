@@ -20,7 +20,7 @@ import numpy as np
 
 from hemofmu.codegen.build import build_fmu
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import scenario_spec
+from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
 from hemofmu.solve.result import Result

@@ -15,7 +15,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hemofmu.fmu.kernel import kernel_of
+from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.fmu.pump_control_loop import (
     ControlRun,
     FixedSettingTrials,
@@ -24,7 +24,7 @@ from hemofmu.fmu.pump_control_loop import (
     run_pump_control,
 )
 from hemofmu.fmu.pump_controller import ControllerSettings, DriverSetting, PumpController
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.output.plots import finish
 
@@ -98,7 +98,7 @@ def mean_output_before(run: ControlRun, end: float) -> float:
 def pump_control_study() -> PumpControlStudy:
     """Run the controlled experiment and the sweeps on the lvad scenario's kernel."""
     model = load_model(SCENARIO)
-    fmu, values = kernel_of(model), parameter_values(model)
+    fmu, values = kernel_fmu(model), parameter_values(model)
     run = run_pump_control(fmu, FAILING, PumpController(ControllerSettings()), DURATION,
                            CONTROL_FROM, (EXERCISE,), values)
     best_rest = best_fixed(fmu, values, ())

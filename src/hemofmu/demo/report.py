@@ -8,11 +8,11 @@ from hemofmu.demo.fig5 import fig5
 from hemofmu.demo.morris import DEMO_INDEX, morris_demo, morris_markdown
 from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
 from hemofmu.demo.vad_identification import identification_section
-from hemofmu.fmu.scenario_run import Run, run_scenario, write_run
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.files import write_outputs
 from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_pump, plot_pv_loops
+from hemofmu.run.scenario import Run, run_scenario, write_run
 from hemofmu.studies.sensitivity import (
     floquet_text,
     plot_heat_map,

@@ -5,9 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from hemofmu.components.fuzzy_arx import INPUTS, ArxStructure
-from hemofmu.vad.experiment import comparison_table, per_series_table, run_experiment
 from hemofmu.vad.figures import write_figures
 from hemofmu.vad.fuzzy_unit import stored_identification
+from hemofmu.vad.identification_study import (
+    comparison_table,
+    per_series_table,
+    run_identification_study,
+)
 from hemofmu.vad.identify import Setup
 
 
@@ -18,7 +22,7 @@ def identification_section(out: Path) -> str:
     s = facts["structure"]
     structure = ArxStructure(s["na"], s["nb"], tuple(s[f"delay_{n}"] for n in INPUTS))
     setup = Setup(structure, facts["factor"], facts["ridge"])
-    run = run_experiment(None, out / "identify_vad", stored=setup)
+    run = run_identification_study(None, out / "identify_vad", stored=setup)
     write_figures(run, out)
     return "\n".join([
         "## POLVAD identification: the fuzzy model (method 3, paper Eqs. 20-22)", "",

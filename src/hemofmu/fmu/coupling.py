@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.simulate import HEART_PHASE, beats_from_phase
+from hemofmu.fmu.run_fmu import HEART_PHASE, beats_from_phase
 from hemofmu.solve.indices import summarize
 from hemofmu.solve.result import Result
 

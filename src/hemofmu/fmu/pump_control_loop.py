@@ -1,7 +1,7 @@
 """The pump controller in the loop of a running LVAD FMU, and the sweep of fixed settings
 it is judged against.
 
-The master steps the FMU (fmpy FMU2Slave through hemofmu.fmu.simulate.FmuInstance) to just
+The master steps the FMU (fmpy FMU2Slave through hemofmu.fmu.run_fmu.FmuInstance) to just
 past each pump systole onset, predicted from the pump phase, reads the latched per-beat
 outputs there, and sends the controller's next setting through fmi2SetReal; in between it
 records the waveforms on a 10 ms grid. Timed parameter steps (the exercise step) are

@@ -21,8 +21,8 @@ import numpy as np
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
 from hemofmu.solve.experiment import Experiment
-from hemofmu.solve.master_loop import LoopOutcome, run_loop
 from hemofmu.solve.result import Result
+from hemofmu.solve.run_loop import LoopOutcome, run_loop
 
 
 @contextmanager
@@ -296,7 +296,7 @@ class ReferenceStepper:
         self.trace.add(self.s)
 
 
-def simulate(model: Model, experiment: Experiment,
+def run_reference(model: Model, experiment: Experiment,
              progress: Callable[[float], None] | None = None) -> Result:
     """Run the reference solver from the model's start state; `progress(t)` after each beat."""
     dae = model.dae

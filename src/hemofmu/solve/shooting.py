@@ -29,7 +29,6 @@ import numpy as np
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
 from hemofmu.solve.experiment import Experiment
-from hemofmu.solve.master_loop import next_beat_end, run_loop
 from hemofmu.solve.periodic import (
     MAX_COMMON_BEATS,
     common_period_beats,
@@ -47,6 +46,7 @@ from hemofmu.solve.reference import (
     to_result,
 )
 from hemofmu.solve.result import Result
+from hemofmu.solve.run_loop import next_beat_end, run_loop
 
 RESIDUAL_TOLERANCE = 1e-8  # max |Phi(x) - x| / max(|x|, 1) (and volume gap / blood volume)
 MAX_ITERATIONS = 8
@@ -260,7 +260,7 @@ def start_state(model: Model, solver: ReferenceSolver, p: np.ndarray) -> State:
     return State(0.0, x0, z, u, p, m, np.array(dae.d_start, dtype=float))
 
 
-def simulate_beats(model: Model, solver: ReferenceSolver, s: State, beats: int,
+def run_beats(model: Model, solver: ReferenceSolver, s: State, beats: int,
                    experiment: Experiment) -> tuple[ReferenceStepper, Result]:
     """`beats` whole beats from s with the reference solver, no scenario events."""
     stepper = ReferenceStepper(solver, s, experiment)
@@ -356,7 +356,7 @@ def shoot(model: Model, experiment: Experiment | None = None,
     solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)
     sens = Sensitivities(solver)
     if start is None:
-        s = simulate_beats(model, solver, start_state(model, solver, p), warmup_beats,
+        s = run_beats(model, solver, start_state(model, solver, p), warmup_beats,
                            experiment)[0].s
     else:
         m, z = solver.consistent_modes(start.t, start.x, start.z, start.u, p, start.m)
@@ -439,5 +439,5 @@ def shooting_run(model: Model, beats: int = WARMUP_BEATS) -> tuple[Result, dict]
     experiment = Experiment(duration=math.inf)
     found, solver = shoot(model, experiment)
     beats = -(-beats // found.period_beats) * found.period_beats
-    _, result = simulate_beats(model, solver, found.state, beats, experiment)
+    _, result = run_beats(model, solver, found.state, beats, experiment)
     return result, found.summary()

@@ -32,10 +32,10 @@ from hemofmu.errors import InputError
 from hemofmu.model import Model, load_model
 from hemofmu.model.parameters import normalise_unit, read_toml
 from hemofmu.output.plots import plt
-from hemofmu.studies.choices import checked_indices
 from hemofmu.studies.engine import Job, run_design
-from hemofmu.studies.evaluate import STATUSES
 from hemofmu.studies.ranges import full_name
+from hemofmu.studies.sample_run import STATUSES
+from hemofmu.studies.study_options import checked_indices
 
 FIELDS = {"normal": ("mean", "sd"), "log-normal": ("median", "sigma"),
           "uniform": ("lower", "upper"), "fixed": ("value",)}

@@ -29,10 +29,10 @@ from tqdm import tqdm
 
 from hemofmu.errors import InputError
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import Model, load_model
-from hemofmu.studies.evaluate import run_sample
+from hemofmu.studies.sample_run import run_sample
 
 CHUNKS = "chunks"
 DESIGN = "design.csv"
@@ -129,7 +129,7 @@ def run_design(job: Job, design: np.ndarray, out: Path, scheduler: str | None = 
                show_progress: bool = True) -> pd.DataFrame:
     """Every row of `design` (values of `job.names`, their units) run to periodic steady state;
     the table of samples, statuses, messages and indices, sorted by sample number."""
-    fmu = kernel_of(load_model(job.scenario, Path(job.root) if job.root else None))
+    fmu = kernel_fmu(load_model(job.scenario, Path(job.root) if job.root else None))
     folder = prepared_folder(out, job.names, design, fmu.name)
     starts = range(0, len(design), chunk_size)
     pending = [k for k, _ in enumerate(starts) if not chunk_path(folder, k).exists()]

@@ -24,10 +24,10 @@ from SALib.sample import sobol as sobol_sample
 from hemofmu.errors import InputError
 from hemofmu.model import load_model
 from hemofmu.output.plots import plt
-from hemofmu.studies.choices import DEFAULT_INDICES, METHODS, checked_indices
 from hemofmu.studies.engine import Job, run_design
-from hemofmu.studies.evaluate import STATUSES
 from hemofmu.studies.ranges import Range, load_ranges
+from hemofmu.studies.sample_run import STATUSES
+from hemofmu.studies.study_options import DEFAULT_INDICES, METHODS, checked_indices
 
 MORRIS_LEVELS = 4
 

@@ -21,9 +21,9 @@ import casadi as ca
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hemofmu.fmu.scenario_run import Run
 from hemofmu.model.dae import Dae
 from hemofmu.output.plots import finish
+from hemofmu.run.scenario import Run
 from hemofmu.solve.reference import ReferenceSolver
 
 ZERO_RATE = 1e-7  # 1/s: eigenvalues with |Re| below this are the conserved quantities

@@ -16,8 +16,8 @@ import pandas as pd
 
 from hemofmu.model import load_model
 from hemofmu.studies.engine import Job, run_design
-from hemofmu.studies.evaluate import STATUSES
 from hemofmu.studies.ranges import robustness_ranges
+from hemofmu.studies.sample_run import STATUSES
 
 
 def robustness_design(scenario: str, n: int, seed: int, spread: float = 0.5

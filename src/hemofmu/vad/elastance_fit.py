@@ -28,9 +28,9 @@ import casadi as ca
 import numpy as np
 
 from hemofmu.codegen.build import build_fmu
-from hemofmu.components.vad import ElastanceChamber
+from hemofmu.components.polvad import ElastanceChamber
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import scenario_spec
+from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.model.dae import Dae
 from hemofmu.model.scenarios import UNITS

@@ -1,4 +1,4 @@
-"""The paper's Figs. 8-10 from an identification run (hemofmu.vad.experiment)."""
+"""The paper's Figs. 8-10 from an identification run (hemofmu.vad.identification_study)."""
 
 from __future__ import annotations
 

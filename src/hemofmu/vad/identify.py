@@ -210,7 +210,7 @@ def decimated(series: Series, factor: int) -> Series:
                    for k, v in series.signals.items()})
 
 
-def simulate(model: ArxModel, series: Series) -> np.ndarray:
+def free_run_on_series(model: ArxModel, series: Series) -> np.ndarray:
     """Q_out (ml/s) free-running at the model's step over a series at the data's step: each
     block's value held over its samples (the last, incomplete block holds the one before)."""
     y = np.repeat(free_run(model, decimated(series, model.factor)), model.factor)
@@ -231,7 +231,7 @@ def setup_score(setup: Setup, training: list[Series], sets: np.ndarray, method: 
     halves = [split(s, ESTIMATION_SHARE) for s in training]
     model = estimate([(decimated(first, setup.factor), slice(None)) for first, _ in halves],
                      setup.structure, sets, method, setup.ridge, setup.factor)
-    fits = [fit_percent(second["Q_out"], simulate(model, second)) for _, second in halves]
+    fits = [fit_percent(second["Q_out"], free_run_on_series(model, second)) for _, second in halves]
     return float(np.mean(fits)) if np.all(np.isfinite(fits)) else -np.inf
 
 

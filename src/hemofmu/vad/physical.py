@@ -33,7 +33,7 @@ def smoothed(signal: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class DriverSetting:
+class MeasuredDriverSetting:
     """The driver's settings read off a measured driver pressure (mmHg, 1, 1/min)."""
 
     p_max: float
@@ -47,18 +47,18 @@ class DriverSetting:
                 "BPM": self.rate}
 
 
-def driver_setting(series: Series) -> DriverSetting:
+def driver_setting(series: Series) -> MeasuredDriverSetting:
     """P_min as the 5th percentile of the driver pressure (its diastolic plateau), P_max =
     P_min + dP (the set difference), rate from the driver-pressure beats, systole fraction
     as the share of time the driver pressure is above mid-range."""
     p_min = float(np.percentile(series["P_pn"], 5.0))
     p_max = p_min + series.set_difference
     above = series["P_pn"] > 0.5 * (p_max + p_min)
-    return DriverSetting(p_max, p_min, float(above.mean()),
+    return MeasuredDriverSetting(p_max, p_min, float(above.mean()),
                          60.0 / beat_period(series.t, series["P_pn"]))
 
 
-def run_on_series(fmu: Path, series: Series, setting: DriverSetting,
+def run_on_series(fmu: Path, series: Series, setting: MeasuredDriverSetting,
                   parameters: dict[str, float]) -> np.ndarray:
     """Q_out (ml/s) of a pump unit's FMU (its `parameters` by FMI name) driven by the
     measured P_in, P_out, in phase with the measured driver (module docstring)."""

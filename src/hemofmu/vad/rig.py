@@ -18,8 +18,8 @@ import numpy as np
 from scipy.signal import lfilter
 
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.vad.measurements import COLUMNS, Series, write_series
 
@@ -44,13 +44,13 @@ def series_name(p_max: float) -> str:
     return f"dP{p_max - P_MIN:.0f}"
 
 
-def simulate_rig(p_max: float) -> dict[str, np.ndarray]:
+def rig_signals(p_max: float) -> dict[str, np.ndarray]:
     """Noise-free rig signals sampled every SAMPLE s over DURATION after SETTLE (s, mmHg,
     ml/s), from the rig's compiled kernel at the driver setting P_max/P_MIN."""
     model = load_model(RIG[0], folder=RIG[1]).with_values(
         {"P_max": p_max, "P_min": P_MIN, "SYS": SYSTOLE, "BPM": RATE})
     names = ["P_pn", "P_in", "Q_in", "P_out", "Q_out"]
-    runner = FmuInstance(kernel_of(model), start_values=parameter_values(model))
+    runner = FmuInstance(kernel_fmu(model), start_values=parameter_values(model))
     try:
         runner.step_to(SETTLE)
         rows = [runner.get(names)]
@@ -89,7 +89,7 @@ def generate(folder: Path = DATA) -> list[Path]:
     rng = np.random.default_rng(SEED)
     paths = []
     for p_max in P_MAX_LEVELS:
-        series = measure(simulate_rig(p_max), p_max, rng)
+        series = measure(rig_signals(p_max), p_max, rng)
         path = folder / f"{series.name}.csv"
         write_series(path, series, [
             f"POLVAD test rig (simulated by hemofmu.vad.rig, {RIG[0]}): P_max {p_max:g} mmHg, "

@@ -8,15 +8,15 @@ from pathlib import Path
 from tqdm import tqdm
 
 from hemofmu.errors import InputError
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.settings import parse_settings
-from hemofmu.fmu.simulate import simulate_fmu
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import run_fmu
 from hemofmu.model import Model, load_model
 from hemofmu.output.files import json_writer, timeseries_columns, write_outputs
 from hemofmu.output.plots import plot_pump, plot_pv_loops, plot_waveforms
+from hemofmu.run.settings import parse_settings
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import check_index_groups, summarize
-from hemofmu.solve.reference import simulate
+from hemofmu.solve.reference import run_reference
 from hemofmu.solve.result import Result
 from hemofmu.solve.shooting import shooting_run
 
@@ -41,7 +41,7 @@ def run_scenario(name: str, duration: float | None = None, show_progress: bool =
 
     `solver` is "kernel" (the compiled FMU of the scenario's netlist, from the kernel cache,
     in co-simulation through fmpy) or "reference" (CasADi IDAS, every event located);
-    `settings` are `--set NAME=VALUE[UNIT]` items (hemofmu.fmu.settings). `steady` is
+    `settings` are `--set NAME=VALUE[UNIT]` items (hemofmu.run.settings). `steady` is
     "beats" (simulate beat after beat) or "shooting" (Newton shooting on the reference
     solver, hemofmu.solve.shooting, then a few beats from the periodic state; solver
     defaults to "kernel" for beats and must be "reference" for shooting).
@@ -72,10 +72,10 @@ def run_scenario(name: str, duration: float | None = None, show_progress: bool =
             bar.update(round(t, 1) - bar.n)
 
         if solver == "kernel":
-            result = simulate_fmu(model, kernel_of(model), experiment, progress,
+            result = run_fmu(model, kernel_fmu(model), experiment, progress,
                                   solver_settings)
         else:
-            result = simulate(model, experiment, progress)
+            result = run_reference(model, experiment, progress)
     return Run(model, result, summarize(result, model.dae.index_groups))
 
 

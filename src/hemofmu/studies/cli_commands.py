@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hemofmu.studies.choices import COHORT_INDICES, DEFAULT_INDICES, METHODS
+from hemofmu.studies.study_options import COHORT_INDICES, DEFAULT_INDICES, METHODS
 
 
 def cmd_gsa(args: argparse.Namespace) -> int:

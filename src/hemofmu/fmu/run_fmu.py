@@ -1,6 +1,6 @@
 """Running a scenario through its FMU with fmpy's low-level API (FMU2Slave).
 
-The master loop is hemofmu.solve.master_loop's, shared with the reference solver:
+The master loop is hemofmu.solve.run_loop's, shared with the reference solver:
 communication steps of the output interval, shortened to land exactly on each beat end and
 on each scenario event (where the parameter is set through fmi2SetReal), and the same
 periodic-steady-state test.
@@ -18,9 +18,9 @@ from hemofmu.fmu.instance import FmuInstance
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
 from hemofmu.solve.experiment import Experiment
-from hemofmu.solve.master_loop import run_loop
 from hemofmu.solve.periodic import whole_beat_starts
 from hemofmu.solve.result import Result
+from hemofmu.solve.run_loop import run_loop
 
 HEART_PHASE = "phi_heart"  # the netlist symbol of the heart's beat clock (beats), an output
 
@@ -62,7 +62,7 @@ def parameter_values(model: Model) -> dict[str, float]:
             for name, value in zip(model.dae.p_names, model.parameters, strict=True)}
 
 
-def simulate_fmu(model: Model, fmu: Path, experiment: Experiment,
+def run_fmu(model: Model, fmu: Path, experiment: Experiment,
                  progress: Callable[[float], None] | None = None,
                  start_values: dict[str, float] | None = None) -> Result:
     """Simulate a scenario through its FMU; same Result layout as the reference solver.

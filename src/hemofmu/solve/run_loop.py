@@ -2,7 +2,7 @@
 parameter events applied, beats counted, periodic steady state tested.
 
 A solver plugs in as a `Stepper` (the reference solver in hemofmu.solve.reference, the FMU in
-hemofmu.fmu.simulate); the loop itself knows only the Dae.
+hemofmu.fmu.run_fmu); the loop itself knows only the Dae.
 """
 
 from __future__ import annotations

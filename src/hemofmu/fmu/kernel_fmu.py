@@ -12,7 +12,7 @@ from hemofmu.model import Model
 FMI_TYPE_CHOICES = {"cs": ("cs",), "me": ("me",), "both": ("cs", "me")}
 
 
-def kernel_of(model: Model, fmi_types: tuple[str, ...] = ("cs",)) -> Path:
+def kernel_fmu(model: Model, fmi_types: tuple[str, ...] = ("cs",)) -> Path:
     """The cached FMU of a model's netlist (identifier hemofmu_<netlist name>), built once."""
     netlist = model.scenario.netlist.stem
     return cached_fmu(FmuSpec(model.dae, model.parameters, f"hemofmu_{netlist}",

@@ -26,13 +26,13 @@ from fmpy.fmi1 import FMICallException
 
 from hemofmu.errors import InputError
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.simulate import FmuStepper, parameter_values
+from hemofmu.fmu.run_fmu import FmuStepper, parameter_values
 from hemofmu.model import Model
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import summarize
-from hemofmu.solve.master_loop import LoopOutcome, run_loop
 from hemofmu.solve.periodic import phase_rates
 from hemofmu.solve.result import Result
+from hemofmu.solve.run_loop import LoopOutcome, run_loop
 
 STATUSES = ("ok", "refused", "failed", "no_cycle")
 RECORDED_BEATS = 1  # beats (rounded up to common periods) recorded for the indices: at periodic

@@ -16,12 +16,12 @@ import numpy as np
 
 from hemofmu.components.fuzzy_arx import INPUTS
 from hemofmu.errors import InputError
-from hemofmu.fmu.kernel import kernel_of
-from hemofmu.fmu.simulate import parameter_values
+from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
 from hemofmu.vad.fuzzy_unit import write_unit
-from hemofmu.vad.identify import Setup, identify, search_structure, simulate
+from hemofmu.vad.identify import Setup, free_run_on_series, identify, search_structure
 from hemofmu.vad.measurements import Series, load_folder
 from hemofmu.vad.metrics import beat_period, scores
 from hemofmu.vad.physical import driver_setting, run_on_series
@@ -52,7 +52,7 @@ def physical_flows(series: list[Series]) -> dict[str, dict[str, np.ndarray]]:
              "method2": load_model("polvad", folder=UNITS)}
     flows = {}
     for method, unit in units.items():
-        fmu, values = kernel_of(unit), parameter_values(unit)
+        fmu, values = kernel_fmu(unit), parameter_values(unit)
         flows[method] = {s.name: run_on_series(fmu, s, driver_setting(s), values)
                          for s in series}
     return flows
@@ -75,7 +75,7 @@ def provenance(folder: Path, report: dict) -> list[str]:
     return lines
 
 
-def run_experiment(data: Path | None, out: Path, models: Path | None = None,
+def run_identification_study(data: Path | None, out: Path, models: Path | None = None,
                    stored: Setup | None = None) -> dict:
     """The whole experiment on the CSV folder `data` (default: the stored rig data); unit
     files into `models` (default out/models). A `stored` setup skips the search (the
@@ -87,7 +87,7 @@ def run_experiment(data: Path | None, out: Path, models: Path | None = None,
     setup, trials = (stored, []) if stored else search_structure(training)
     structure = setup.structure
     identified = identify(training, setup)
-    flows = {method: {s.name: simulate(model, s) for s in series}
+    flows = {method: {s.name: free_run_on_series(model, s) for s in series}
              for method, model in identified.items()}
     flows.update(physical_flows(series))
     periods = {s.name: beat_period(s.t, s["P_pn"]) for s in series}
