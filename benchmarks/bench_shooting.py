@@ -27,7 +27,6 @@ from hemofmu.solve.reference import ReferenceSolver, ReferenceStepper, State
 from hemofmu.solve.shooting import (
     RESIDUAL_TOLERANCE,
     WARMUP_BEATS,
-    final_parameters,
     period_beats,
     period_end,
     run_beats,
@@ -57,7 +56,7 @@ def beats_to_tolerance(name: str) -> tuple[dict[str, float | int], dict[str, flo
     model = load_model(name)
     experiment = Experiment(duration=math.inf)
     solver = ReferenceSolver(model.dae, experiment.rtol, experiment.atol)
-    p = final_parameters(model)
+    p = model.parameters_after_events()
     stepper = ReferenceStepper(solver, start_state(model, solver, p), experiment)
     moving, period = moving_states(model.dae), period_beats(model, p)
     history = [stepper.states()[moving]]

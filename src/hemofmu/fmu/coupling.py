@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.run_fmu import HEART_PHASE, beats_from_phase
+from hemofmu.fmu.run_fmu import HEART_PHASE, recorded_result
 from hemofmu.solve.indices import summarize
 from hemofmu.solve.result import Result
 
@@ -32,16 +32,6 @@ class Fmus:
     circulation: Path  # lhf_vad_ports unit
     pump: Path  # polvad unit
     monolithic: Path  # lvad scenario
-
-
-def to_result(times: list[float], rows: list[np.ndarray], names: tuple[str, ...],
-              common_period: int) -> Result:
-    """A Result from recorded rows, beats from the cardiac phase."""
-    data = np.array(rows)
-    signals = {name: data[:, k] for k, name in enumerate(names)}
-    t = np.array(times)
-    return Result(t, signals, {}, beats_from_phase(t, signals[HEART_PHASE]), False,
-                  float("nan"), 0, [], common_period)
 
 
 def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) -> Result:
@@ -64,7 +54,7 @@ def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) ->
             pump.step_to((k + 1) * step)
     circulation.close()
     pump.close()
-    result = to_result(times, rows, names, common_period)
+    result = recorded_result(np.array(times), np.array(rows), list(names), {}, common_period)
     result.signals["V_total"] = result["V_total"] + result["V_vad"]
     return result
 
@@ -79,7 +69,7 @@ def run_monolithic(fmus: Fmus, duration: float, step: float, common_period: int)
         times.append(runner.time)
         rows.append(runner.get(list(names)))
     runner.close()
-    return to_result(times, rows, names, common_period)
+    return recorded_result(np.array(times), np.array(rows), list(names), {}, common_period)
 
 
 COMPARED = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg", "lv_edv_ml",

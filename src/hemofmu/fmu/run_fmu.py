@@ -9,6 +9,7 @@ periodic-steady-state test.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from hemofmu.model.dae import Dae
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.periodic import whole_beat_starts
 from hemofmu.solve.result import Result
-from hemofmu.solve.run_loop import run_loop
+from hemofmu.solve.run_loop import LoopOutcome, run_loop
 
 HEART_PHASE = "phi_heart"  # the netlist symbol of the heart's beat clock (beats), an output
 
@@ -55,6 +56,10 @@ class FmuStepper:
         """fmi2SetReal on the parameter's FMI name."""
         self.runner.set(fmi_name(self.dae, name), value)
 
+    def result(self, outcome: LoopOutcome) -> Result:
+        """The recorded rows as a Result (outputs y, then states x)."""
+        return Result.from_rows(self.times, self.rows, self.recorded, self.dae.units, outcome)
+
 
 def parameter_values(model: Model) -> dict[str, float]:
     """Every parameter of a model by its FMI name: what a shared kernel is given at start."""
@@ -73,17 +78,11 @@ def run_fmu(model: Model, fmu: Path, experiment: Experiment,
     runner = FmuInstance(fmu, start_values={**parameter_values(model), **(start_values or {})})
     try:
         stepper = FmuStepper(runner, dae, experiment.output_interval)
-        outcome = run_loop(dae, model.parameters, stepper, experiment.duration,
-                           experiment.until_periodic,
-                           (experiment.periodic_tolerance, experiment.min_beats),
-                           model.events + experiment.events, progress)
+        outcome = run_loop(dae, model.parameters, stepper,
+                           replace(experiment, events=model.events + experiment.events), progress)
     finally:
         runner.close()
-    data = np.array(stepper.rows)
-    signals = {name: data[:, k] for k, name in enumerate(stepper.recorded)}
-    units = {name: dae.units.get(name, "") for name in stepper.recorded}
-    return Result(np.array(stepper.times), signals, units, outcome.beats, outcome.periodic,
-                  outcome.change, 0, outcome.applied, outcome.common_period)
+    return stepper.result(outcome)
 
 
 def beats_from_phase(t: np.ndarray, phase: np.ndarray) -> list[float]:
@@ -96,8 +95,15 @@ def result_from_fmpy(samples: np.ndarray, dae_units: dict[str, str]) -> Result:
     names = [n for n in samples.dtype.names if n != "time"]
     t = np.asarray(samples["time"], dtype=float)
     keep = np.concatenate([[True], np.diff(t) > 0])  # drop the duplicate samples at events
-    signals = {n: np.asarray(samples[n], dtype=float)[keep] for n in names}
-    t = t[keep]
-    beats = beats_from_phase(t, signals[HEART_PHASE])
-    return Result(t, signals, {n: dae_units.get(n, "") for n in names}, beats, False,
-                  float("nan"))
+    rows = np.column_stack([np.asarray(samples[n], dtype=float)[keep] for n in names])
+    return recorded_result(t[keep], rows, names, dae_units, 1)
+
+
+def recorded_result(times: np.ndarray, rows: np.ndarray, names: list[str],
+                    units: dict[str, str], common_period: int) -> Result:
+    """A Result of rows recorded outside the run loop (needs HEART_PHASE among `names`):
+    beats from the cardiac phase, no steady-state test."""
+    phase = np.asarray(rows, dtype=float)[:, list(names).index(HEART_PHASE)]
+    beats = beats_from_phase(np.asarray(times, dtype=float), phase)
+    return Result.from_rows(times, rows, names, units,
+                            LoopOutcome(beats, False, float("nan"), common_period))

@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from hemofmu.components.base import HEART_RHYTHM, RHYTHMS, ParameterSpec
+from hemofmu.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -145,6 +146,22 @@ class Dae:
     def f_start(self) -> ca.Function:
         """p -> (x0, z0): start state and algebraic guess."""
         return ca.Function("start", [self.p], [self.x0, self.z0], ["p"], ["x0", "z0"])
+
+    def parameter_name(self, name: str, origin: str,
+                       unknown: str = "unknown parameter (not in the model)") -> str:
+        """The full name of a user's parameter name: a full path, a short alias (HR, Emax_lv)
+        or a unique dotted suffix of a path (`mitral_valve.R`); else an InputError naming
+        `origin` and `name` (with the message `unknown`, or the candidates if ambiguous)."""
+        if name in self.parameter_specs:
+            return name
+        if name in self.aliases and self.aliases[name] in self.parameter_specs:
+            return self.aliases[name]
+        matches = [p for p in self.p_names if p.endswith("." + name)]
+        if len(matches) == 1:
+            return matches[0]
+        if matches:
+            raise InputError(origin, name, f"ambiguous: {', '.join(matches)}")
+        raise InputError(origin, name, unknown)
 
     def index(self, kind: str, name: str) -> int:
         """Position of variable `name` among x, z, u, p, m or y (`kind` is that letter)."""

@@ -49,13 +49,19 @@ class Model:
         """Timed parameter changes of the scenario."""
         return self.scenario.events
 
+    def parameters_after_events(self) -> np.ndarray:
+        """The parameter vector once every timed event has been applied in time order (what a
+        run's last beats and its periodic steady state run with; `dae.p_names` order)."""
+        values = self.parameters.copy()
+        for event in sorted(self.events, key=lambda e: e.time):
+            name = self.dae.parameter_name(event.name, event.entry.origin)
+            values[self.dae.p_names.index(name)] = event.entry.value
+        return values
+
 
 def checked_index(dae: Dae, name: str, value: float, source: str) -> int:
     """Index of parameter `name` after checking that `value` is allowed for it."""
-    try:
-        index = dae.index("p", name)
-    except KeyError:
-        raise InputError(source, name, "unknown parameter (not in the model)") from None
+    index = dae.p_names.index(dae.parameter_name(name, source))
     check_value(source, name, value, dae.parameter_specs[dae.p_names[index]])
     return index
 
@@ -66,12 +72,9 @@ def load_model(scenario_name: str, root: Path | None = None, folder: str = SCENA
     dae = dae_of_netlist(scenario.netlist)
     entries = load_parameter_files(scenario.parameter_files)
     entries.update(scenario.overrides)
-    values = resolve_values(entries, dae.parameter_specs, dae.aliases,
-                            " + ".join(str(f) for f in scenario.parameter_files))
+    values = resolve_values(entries, dae, " + ".join(str(f) for f in scenario.parameter_files))
     for event in scenario.events:
-        name = dae.aliases.get(event.name, event.name)
-        if name not in dae.parameter_specs:
-            raise InputError(event.entry.origin, event.name, "unknown parameter in event")
+        name = dae.parameter_name(event.name, event.entry.origin, "unknown parameter in event")
         if not dae.parameter_specs[name].tunable:
             raise InputError(event.entry.origin, event.name, "cannot change during a run "
                              "(set it in the scenario's overrides)")

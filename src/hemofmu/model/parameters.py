@@ -6,9 +6,13 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hemofmu.components.base import ParameterSpec
 from hemofmu.errors import InputError
+
+if TYPE_CHECKING:
+    from hemofmu.model.dae import Dae
 
 
 @dataclass(frozen=True)
@@ -121,17 +125,15 @@ def check_entry(name: str, entry: Entry, spec: ParameterSpec) -> None:
     check_value(entry.origin, name, entry.value, spec)
 
 
-def resolve_values(entries: dict[str, Entry], specs: dict[str, ParameterSpec],
-                   aliases: dict[str, str], origin: str) -> dict[str, float]:
+def resolve_values(entries: dict[str, Entry], dae: Dae, origin: str) -> dict[str, float]:
     """Check a full parameter set against the model: no unknown, none missing, units right.
 
     `origin` (the base parameter file) is named when a parameter is missing.
     """
+    specs = dae.parameter_specs
     values: dict[str, float] = {}
     for key, entry in entries.items():
-        name = aliases.get(key, key)
-        if name not in specs:
-            raise InputError(entry.origin, key, "unknown parameter (not in the model)")
+        name = dae.parameter_name(key, entry.origin)
         check_entry(key, entry, specs[name])
         values[name] = entry.value
     missing = [name for name in specs if name not in values]

@@ -22,20 +22,6 @@ SOLVER_UNITS = {name: unit for name, unit, _, _ in SOLVER_SETTINGS}
 STEP_BOUNDS = ("solver.step_min", "solver.step_max")
 
 
-def resolve_parameter(dae: Dae, name: str) -> str:
-    """The full name of a parameter given by path, alias or unique dotted suffix."""
-    if name in dae.aliases:
-        return dae.aliases[name]
-    if name in dae.parameter_specs:
-        return name
-    matches = [p for p in dae.p_names if p.endswith("." + name)]
-    if len(matches) == 1:
-        return matches[0]
-    if matches:
-        raise InputError(ORIGIN, name, f"ambiguous: {', '.join(matches)}")
-    raise InputError(ORIGIN, name, "unknown parameter or solver setting")
-
-
 def parse_settings(items: list[str], dae: Dae) -> tuple[dict[str, float], dict[str, float]]:
     """(parameter changes by full name, solver settings by FMI name) from --set items."""
     changes: dict[str, float] = {}
@@ -52,7 +38,7 @@ def parse_settings(items: list[str], dae: Dae) -> tuple[dict[str, float], dict[s
         if name in SOLVER_UNITS:
             expected, target = SOLVER_UNITS[name], solver
         else:
-            name = resolve_parameter(dae, name)
+            name = dae.parameter_name(name, ORIGIN, "unknown parameter or solver setting")
             expected, target = dae.parameter_specs[name].unit, changes
         if unit and normalise_unit(unit) != normalise_unit(expected):
             raise InputError(ORIGIN, name, f"unit {unit!r}, expected {expected!r}")

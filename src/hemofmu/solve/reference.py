@@ -13,7 +13,7 @@ import os
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -250,18 +250,15 @@ def settled(solver: ReferenceSolver, s: State, p: np.ndarray) -> State:
 
 
 def to_result(dae: Dae, trace: Trace, outcome: LoopOutcome, located: int) -> Result:
+    """The trace as a Result: outputs y (evaluated on it), states x, algebraics z, modes m."""
     n = len(trace.t)
     columns = [np.array(trace.t)[None, :], np.array(trace.x).T, np.array(trace.z).T,
                np.tile(np.array(dae.u_start, dtype=float)[:, None], (1, n)),
                np.array(trace.p).T, np.array(trace.m).T, np.array(trace.d).T.reshape(-1, n)]
     y = np.asarray(dae.f_output.map(n)(*columns))
-    signals = {name: y[i] for i, name in enumerate(dae.y_names)}
-    signals.update({name: columns[1][i] for i, name in enumerate(dae.x_names)})
-    signals.update({name: columns[2][i] for i, name in enumerate(dae.z_names)})
-    signals.update({name: columns[5][i] for i, name in enumerate(dae.m_names)})
-    units = {name: dae.units.get(name, "") for name in signals}
-    return Result(np.array(trace.t), signals, units, outcome.beats, outcome.periodic,
-                  outcome.change, located, outcome.applied, outcome.common_period)
+    rows = np.vstack([y, columns[1], columns[2], columns[5]]).T
+    return Result.from_rows(trace.t, rows, [*dae.y_names, *dae.x_names, *dae.z_names,
+                                            *dae.m_names], dae.units, outcome, located)
 
 
 class ReferenceStepper:
@@ -307,7 +304,6 @@ def run_reference(model: Model, experiment: Experiment,
     m, z = solver.consistent_modes(0.0, x0, z0, u, p, np.zeros(dae.m.numel()))
     d = np.array(dae.d_start, dtype=float)
     stepper = ReferenceStepper(solver, State(0.0, x0, z, u, p, m, d), experiment)
-    outcome = run_loop(dae, p, stepper, experiment.duration, experiment.until_periodic,
-                       (experiment.periodic_tolerance, experiment.min_beats),
-                       model.events + experiment.events, progress)
+    outcome = run_loop(dae, p, stepper,
+                       replace(experiment, events=model.events + experiment.events), progress)
     return to_result(dae, stepper.trace, outcome, stepper.located)

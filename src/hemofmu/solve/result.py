@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import csv
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from hemofmu.solve.run_loop import LoopOutcome
 
 
 @dataclass
@@ -22,6 +25,19 @@ class Result:
     events_located: int = 0
     parameter_events: list[tuple[float, str, float]] = field(default_factory=list)
     common_period_beats: int = 1  # beats after which heart and asynchronous pumps repeat
+
+    @classmethod
+    def from_rows(cls, times: Sequence[float], rows: Sequence[Sequence[float]] | np.ndarray,
+                  names: Sequence[str], units: dict[str, str], outcome: LoopOutcome,
+                  events_located: int = 0) -> Result:
+        """A Result from rows recorded at `times` (s), one value per name in each row: units
+        looked up by name ("" if none), beats and steady-state facts from the run's outcome."""
+        data = np.asarray(rows, dtype=float).reshape(len(times), len(names))
+        signals = {name: data[:, k] for k, name in enumerate(names)}
+        return cls(np.asarray(times, dtype=float), signals,
+                   {name: units.get(name, "") for name in signals}, list(outcome.beats),
+                   outcome.periodic, outcome.change, events_located, list(outcome.applied),
+                   outcome.common_period)
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:

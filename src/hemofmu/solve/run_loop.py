@@ -1,5 +1,5 @@
-"""The master loop both solvers share: stretches up to each beat end and scenario event,
-parameter events applied, beats counted, periodic steady state tested.
+"""The run loop both solvers share (not an FMI master): stretches up to each beat end and
+scenario event, parameter events applied, beats counted, periodic steady state tested.
 
 A solver plugs in as a `Stepper` (the reference solver in hemofmu.solve.reference, the FMU in
 hemofmu.fmu.run_fmu); the loop itself knows only the Dae.
@@ -15,7 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from hemofmu.model.dae import Dae
-from hemofmu.model.scenarios import Event
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.periodic import (
     MAX_COMMON_BEATS,
     PeriodicMonitor,
@@ -65,19 +65,18 @@ def next_beat_end(dae: Dae, t: float, x: np.ndarray, p: np.ndarray) -> float:
     return t + (np.floor(phase + 1e-9) + 1.0 - phase) / phase_rates(dae, p)[heart]
 
 
-def run_loop(dae: Dae, parameters: np.ndarray, stepper: Stepper, duration: float,
-             until_periodic: bool, monitor_settings: tuple[float, int], events: tuple[Event, ...],
-             progress: Callable[[float], None] | None) -> LoopOutcome:
-    """Drive `stepper` to `duration` s (or to periodic steady state if `until_periodic`).
-
-    `monitor_settings` is (periodic tolerance, minimum beats).
+def run_loop(dae: Dae, parameters: np.ndarray, stepper: Stepper, experiment: Experiment,
+             progress: Callable[[float], None] | None = None) -> LoopOutcome:
+    """Drive `stepper` to `experiment.duration` s (or to periodic steady state if
+    `experiment.until_periodic`), applying `experiment.events`; `progress(t)` after each beat.
     """
     p = parameters.copy()
+    duration = experiment.duration
     has_heart = dae.heart_phase is not None
     moving = moving_states(dae)
-    pending = sorted(events, key=lambda e: e.time)
+    pending = sorted(experiment.events, key=lambda e: e.time)
     monitor = PeriodicMonitor(common_period_beats(dae, p) if has_heart else None,
-                              monitor_settings[0], monitor_settings[1],
+                              experiment.periodic_tolerance, experiment.min_beats,
                               pending[-1].time if pending else 0.0, [stepper.states()[moving]])
     outcome = LoopOutcome([stepper.t], False, math.inf, 1)
     while duration - stepper.t > 1e-9:
@@ -86,7 +85,7 @@ def run_loop(dae: Dae, parameters: np.ndarray, stepper: Stepper, duration: float
         stepper.advance(min(beat_end, next_event, duration, stepper.t + OPEN_LOOP_STRETCH))
         while pending and pending[0].time <= stepper.t + 1e-9:
             event = pending.pop(0)
-            name = dae.aliases.get(event.name, event.name)
+            name = dae.parameter_name(event.name, event.entry.origin)
             p[dae.index("p", name)] = event.entry.value
             stepper.set_parameter(name, event.entry.value)
             outcome.applied.append((stepper.t, event.name, event.entry.value))
@@ -97,7 +96,7 @@ def run_loop(dae: Dae, parameters: np.ndarray, stepper: Stepper, duration: float
             monitor.period = common_period_beats(dae, p)
             if monitor.settled(stepper.t, stepper.states()[moving]):
                 outcome.periodic = True
-                if until_periodic:
+                if experiment.until_periodic:
                     break
     outcome.change = monitor.change
     outcome.common_period = (monitor.period or MAX_COMMON_BEATS) if has_heart else 1

@@ -21,7 +21,7 @@ beat-start values (over K beats an asynchronous pump's phase advances by a whole
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -243,14 +243,6 @@ def beat_map(solver: ReferenceSolver, sens: Sensitivities, s: State, t_end: floa
     return end, total
 
 
-def final_parameters(model: Model) -> np.ndarray:
-    """The parameters once every scenario event has been applied (s: the steady state's)."""
-    p = model.parameters.copy()
-    for event in sorted(model.events, key=lambda e: e.time):
-        p[model.dae.index("p", model.dae.aliases.get(event.name, event.name))] = event.entry.value
-    return p
-
-
 def start_state(model: Model, solver: ReferenceSolver, p: np.ndarray) -> State:
     """The model's start state with parameters p, modes and algebraics consistent."""
     dae = model.dae
@@ -261,12 +253,12 @@ def start_state(model: Model, solver: ReferenceSolver, p: np.ndarray) -> State:
 
 
 def run_beats(model: Model, solver: ReferenceSolver, s: State, beats: int,
-                   experiment: Experiment) -> tuple[ReferenceStepper, Result]:
+              experiment: Experiment) -> tuple[ReferenceStepper, Result]:
     """`beats` whole beats from s with the reference solver, no scenario events."""
     stepper = ReferenceStepper(solver, s, experiment)
     t_end = s.t + beats / phase_rates(model.dae, s.p)[model.dae.heart_phase]
-    outcome = run_loop(model.dae, s.p, stepper, t_end, False,
-                       (experiment.periodic_tolerance, experiment.min_beats), (), None)
+    outcome = run_loop(model.dae, s.p, stepper,
+                       replace(experiment, duration=t_end, until_periodic=False, events=()))
     return stepper, to_result(model.dae, stepper.trace, outcome, stepper.located)
 
 
@@ -351,7 +343,7 @@ def shoot(model: Model, experiment: Experiment | None = None,
     parameters). Raises SimulationError when Newton does not converge in MAX_ITERATIONS.
     """
     experiment = experiment or Experiment(duration=math.inf)
-    dae, p = model.dae, final_parameters(model)
+    dae, p = model.dae, model.parameters_after_events()
     beats = period_beats(model, p)
     solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)
     sens = Sensitivities(solver)

@@ -414,9 +414,9 @@ def scenario_text(calibration: Calibration, targets_path: Path) -> str:
     in) and the estimates as overrides - usable as a scenario base in models/scenarios/."""
     model = calibration.model
     scenario = model.scenario
-    dae = model.dae
-    names = dict.fromkeys([dae.aliases.get(k, k) for k in scenario.overrides]
-                          + [dae.aliases.get(e.name, e.name) for e in scenario.events]
+    dae, origin = model.dae, str(scenario.path)
+    names = dict.fromkeys([dae.parameter_name(k, origin) for k in scenario.overrides]
+                          + [dae.parameter_name(e.name, origin) for e in scenario.events]
                           + calibration.parameters)
     base = ", ".join(f'"{f.stem}"' for f in scenario.parameter_files)
     lines = [f'description = "{scenario.name} calibrated to {targets_path.name} '

@@ -33,7 +33,6 @@ from hemofmu.model import Model, load_model
 from hemofmu.model.parameters import normalise_unit, read_toml
 from hemofmu.output.plots import plt
 from hemofmu.studies.engine import Job, run_design
-from hemofmu.studies.ranges import full_name
 from hemofmu.studies.sample_run import STATUSES
 from hemofmu.studies.study_options import checked_indices
 
@@ -75,7 +74,7 @@ def parse_distribution(model: Model, source: str, key: str, raw: object) -> Dist
     if unknown or missing:
         raise InputError(source, key, f"{kind} needs {list(FIELDS[kind])} and unit"
                                       f"{f'; unknown {sorted(unknown)}' if unknown else ''}")
-    name = full_name(model.dae, source, key)
+    name = model.dae.parameter_name(key, source)
     spec = model.dae.parameter_specs[name]
     if normalise_unit(str(raw["unit"])) != normalise_unit(spec.unit):
         raise InputError(source, key, f"unit {raw['unit']!r}, expected {spec.unit!r}")

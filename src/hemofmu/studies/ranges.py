@@ -24,7 +24,6 @@ from pathlib import Path
 
 from hemofmu.errors import InputError
 from hemofmu.model import Model
-from hemofmu.model.dae import Dae
 from hemofmu.model.parameters import normalise_unit, read_toml
 
 DEFAULT_RELATIVE = 0.25
@@ -52,18 +51,10 @@ class Range:
         return math.exp(sampled) if self.scale == "log" else sampled
 
 
-def full_name(dae: Dae, source: str, key: str) -> str:
-    """The model's full parameter name of `key` (full or short), or an InputError."""
-    name = dae.aliases.get(key, key)
-    if name not in dae.parameter_specs:
-        raise InputError(source, key, "unknown parameter (not in the model)")
-    return name
-
-
 def checked_range(model: Model, source: str, key: str, bounds: tuple[float, float],
                   scale: str) -> Range:
     """A Range after checking its bounds against the parameter's declared limits."""
-    name = full_name(model.dae, source, key)
+    name = model.dae.parameter_name(key, source)
     spec = model.dae.parameter_specs[name]
     lower, upper = bounds
     if not (math.isfinite(lower) and math.isfinite(upper)) or lower >= upper:
@@ -84,7 +75,7 @@ def relative_ranges(model: Model, source: str, names: list[str], fraction: float
         raise InputError(source, "relative.range", f"must be in (0, 1), got {fraction}")
     ranges = []
     for key in names:
-        value = model.value(full_name(model.dae, source, key))
+        value = model.value(model.dae.parameter_name(key, source))
         if value == 0.0:
             raise InputError(source, key, "its value is 0: give absolute bounds in [parameters]")
         low, high = sorted((value * (1.0 - fraction), value * (1.0 + fraction)))
@@ -99,7 +90,7 @@ def explicit_range(model: Model, source: str, key: str, raw: object) -> Range:
     unknown = set(raw) - {"lower", "upper", "unit", "scale"}
     if unknown:
         raise InputError(source, key, f"unknown field(s) {sorted(unknown)}")
-    spec = model.dae.parameter_specs[full_name(model.dae, source, key)]
+    spec = model.dae.parameter_specs[model.dae.parameter_name(key, source)]
     if normalise_unit(str(raw["unit"])) != normalise_unit(spec.unit):
         raise InputError(source, key, f"unit {raw['unit']!r}, expected {spec.unit!r}")
     scale = str(raw.get("scale", "linear"))
@@ -115,7 +106,7 @@ def default_names(model: Model) -> list[str]:
     """The netlist's `study_parameters` (a pump block's part adds its driver settings); an
     entry the model lacks is an InputError naming it."""
     for name in model.dae.study_parameters:
-        full_name(model.dae, str(model.scenario.netlist), name)
+        model.dae.parameter_name(name, str(model.scenario.netlist))
     if not model.dae.study_parameters:
         raise InputError(str(model.scenario.netlist), "study_parameters",
                          "the netlist names no default study parameters: give --ranges")

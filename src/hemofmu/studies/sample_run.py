@@ -19,9 +19,8 @@ recorded on the output grid for the indices (hemofmu.solve.indices.summarize).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
-import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from hemofmu.errors import InputError
@@ -57,28 +56,18 @@ def first_message(messages: list[str], fallback: str) -> str:
     return " ".join(text.split())
 
 
-def applied(model: Model) -> np.ndarray:
-    """The parameter vector after the scenario's timed events (what the last beats run with)."""
-    values = model.parameters.copy()
-    for event in model.events:
-        values[model.dae.index("p", model.dae.aliases.get(event.name, event.name))] = \
-            event.entry.value
-    return values
-
-
 def last_beats(runner: FmuInstance, model: Model, settled: LoopOutcome) -> Result:
     """Record RECORDED_BEATS beats (whole common periods of heart and pump) from the settled
     state."""
-    dae, p = model.dae, applied(model)
+    dae, p = model.dae, model.parameters_after_events()
     period = 1.0 / phase_rates(dae, p)[dae.heart_phase]  # s
     beats = -(-RECORDED_BEATS // settled.common_period) * settled.common_period
     stepper = FmuStepper(runner, dae, Experiment(1.0).output_interval)
     end = runner.time + beats * period + 1e-6
-    outcome = run_loop(dae, p, stepper, end, False, (math.inf, 0), (), None)
-    data = np.array(stepper.rows)
-    signals = {name: data[:, k] for k, name in enumerate(stepper.recorded)}
-    return Result(np.array(stepper.times), signals, {}, outcome.beats, True, settled.change,
-                  common_period_beats=settled.common_period)
+    outcome = run_loop(dae, p, stepper, Experiment(end, until_periodic=False,
+                                                   periodic_tolerance=math.inf, min_beats=0))
+    return stepper.result(replace(outcome, periodic=True, change=settled.change,
+                                  common_period=settled.common_period))
 
 
 def run_sample(runner: FmuInstance, messages: list[str], base: Model, changes: dict[str, float],
@@ -87,19 +76,17 @@ def run_sample(runner: FmuInstance, messages: list[str], base: Model, changes: d
     try:
         model = base.with_values(changes)
     except InputError as exc:
-        single = exc.key in changes or base.dae.aliases.get(exc.key) in changes
+        single = exc.key in changes
         return Outcome("refused", f"{exc.key}: {exc.message}" if single else exc.message)
     messages.clear()
     try:
         runner.restart(parameter_values(model))
     except FMICallException as exc:
         return Outcome("refused", first_message(messages, str(exc)))
-    experiment = Experiment(DURATION_FACTOR * model.scenario.duration)
+    experiment = Experiment(DURATION_FACTOR * model.scenario.duration, events=model.events)
     try:
         stepper = FmuStepper(runner, model.dae, WHOLE_BEAT)
-        settled = run_loop(model.dae, model.parameters, stepper, experiment.duration, True,
-                           (experiment.periodic_tolerance, experiment.min_beats), model.events,
-                           None)
+        settled = run_loop(model.dae, model.parameters, stepper, experiment)
         if not settled.periodic:
             return Outcome("no_cycle", f"no periodic steady state in {experiment.duration:g} s "
                                        f"(beat-to-beat change {settled.change:.3g})")

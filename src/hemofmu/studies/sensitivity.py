@@ -42,7 +42,6 @@ from hemofmu.solve.shooting import (
     Sensitivities,
     Shooting,
     SteadyStateSensitivity,
-    final_parameters,
     shoot,
     steady_state_sensitivity,
 )
@@ -175,14 +174,7 @@ def default_parameters(dae: Dae) -> list[str]:
 
 def resolve_parameters(dae: Dae, names: list[str]) -> list[str]:
     """Full parameter names; an unknown one is an InputError naming it."""
-    resolved = []
-    for name in names:
-        try:
-            resolved.append(dae.p_names[dae.index("p", name)])
-        except KeyError:
-            raise InputError("--parameters", name, "unknown parameter (not in the model)") \
-                from None
-    return resolved
+    return [dae.parameter_name(name, "--parameters") for name in names]
 
 
 Index = SmoothIndex | ValveEventIndex
@@ -209,7 +201,7 @@ def resolve_indices(dae: Dae, names: list[str]) -> list[Index]:
 def steady_model(model: Model) -> Model:
     """The model with its scenario events folded into the parameters (no events left)."""
     scenario = dataclasses.replace(model.scenario, events=())
-    return Model(scenario, model.dae, final_parameters(model))
+    return Model(scenario, model.dae, model.parameters_after_events())
 
 
 @dataclass(frozen=True)
