@@ -9,10 +9,11 @@ from hemofmu.cli import main
 from hemofmu.model import load_model
 from hemofmu.run.scenario import Run, run_scenario
 from hemofmu.solve import shooting
+from hemofmu.solve.event_sensitivity import Sensitivities, beat_map
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.periodic import moving_states
 from hemofmu.solve.reference import ReferenceSolver, ReferenceStepper, SimulationError
-from hemofmu.solve.shooting import Sensitivities, beat_map, run_beats, shoot
+from hemofmu.solve.shooting import run_beats, shoot
 
 MAIN_INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg",
                 "lv_ejection_fraction")

@@ -49,7 +49,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Simulate one scenario and write its outputs."""
-    from hemofmu.run.scenario import run_scenario, write_run
+    from hemofmu.run.scenario import run_scenario
+    from hemofmu.run.writing import write_run
 
     run = run_scenario(args.scenario, args.duration, solver=args.solver,
                        settings=tuple(args.set), steady=args.steady)

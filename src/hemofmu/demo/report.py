@@ -12,7 +12,8 @@ from hemofmu.model import load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.files import write_outputs
 from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_pump, plot_pv_loops
-from hemofmu.run.scenario import Run, run_scenario, write_run
+from hemofmu.run.scenario import Run, run_scenario
+from hemofmu.run.writing import write_run
 from hemofmu.studies.sensitivity import (
     floquet_text,
     plot_heat_map,

@@ -1,4 +1,4 @@
-"""Running a scenario end to end: load, simulate with progress, summarise, write outputs."""
+"""Running a scenario end to end: load, apply `--set`, simulate with progress, summarise."""
 
 from __future__ import annotations
 
@@ -7,12 +7,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from hemofmu.errors import InputError
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.fmu.run_fmu import run_fmu
 from hemofmu.model import Model, load_model
-from hemofmu.output.files import json_writer, timeseries_columns, write_outputs
-from hemofmu.output.plots import plot_pump, plot_pv_loops, plot_waveforms
+from hemofmu.run.method import RunMethod
 from hemofmu.run.settings import parse_settings
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import check_index_groups, summarize
@@ -30,65 +28,40 @@ class Run:
     summary: dict
 
 
-SOLVERS = ("kernel", "reference")
-STEADY = ("beats", "shooting")
-
-
 def run_scenario(name: str, duration: float | None = None, show_progress: bool = True,
                  root: Path | None = None, solver: str | None = None,
                  settings: tuple[str, ...] = (), steady: str = "beats") -> Run:
     """Simulate scenario `name` to periodic steady state (or `duration` s, if given).
 
-    `solver` is "kernel" (the compiled FMU of the scenario's netlist, from the kernel cache,
-    in co-simulation through fmpy) or "reference" (CasADi IDAS, every event located);
-    `settings` are `--set NAME=VALUE[UNIT]` items (hemofmu.run.settings). `steady` is
-    "beats" (simulate beat after beat) or "shooting" (Newton shooting on the reference
-    solver, hemofmu.solve.shooting, then a few beats from the periodic state; solver
-    defaults to "kernel" for beats and must be "reference" for shooting).
+    `solver` and `steady` are the command line's flags (hemofmu.run.method.RunMethod);
+    `settings` are `--set NAME=VALUE[UNIT]` items (hemofmu.run.settings).
     """
-    if steady not in STEADY:
-        raise InputError("--steady", steady, f"unknown method; choose {', '.join(STEADY)}")
-    solver = solver or ("reference" if steady == "shooting" else "kernel")
-    if steady == "shooting" and (solver != "reference" or duration is not None):
-        raise InputError("--steady", steady, "shooting runs use the reference solver "
-                         "to periodic steady state (no --solver kernel, no --duration)")
-    if solver not in SOLVERS:
-        raise InputError("--solver", solver, f"unknown solver; choose {', '.join(SOLVERS)}")
+    method = RunMethod.from_flags(solver, steady, duration)
     model = load_model(name, root)
     changes, solver_settings = parse_settings(list(settings), model.dae)
-    if solver_settings and solver != "kernel":
-        raise InputError("--set", next(iter(solver_settings)), "solver settings are the "
-                         "kernel's; the reference solver has none")
-    model = model.with_values(changes)
+    method.check_solver_settings(solver_settings)
+    return run_model(model.with_values(changes), method, duration, solver_settings,
+                     show_progress)
+
+
+def run_model(model: Model, method: RunMethod, duration: float | None = None,
+              solver_settings: dict[str, float] | None = None,
+              show_progress: bool = True) -> Run:
+    """Run a loaded model by `method` to periodic steady state (or `duration` s); kernel
+    `solver_settings` by FMI name (solver.step_min ...); a progress bar per simulated second."""
     check_index_groups(model)
-    if steady == "shooting":
+    if method.steady == "shooting":
         result, facts = shooting_run(model)
         return Run(model, result, {**summarize(result, model.dae.index_groups), **facts})
     total = duration if duration is not None else model.scenario.duration
     experiment = Experiment(duration=total, until_periodic=duration is None)
-    with tqdm(total=round(total, 1), unit="s", desc=name, leave=False,
+    with tqdm(total=round(total, 1), unit="s", desc=model.scenario.name, leave=False,
               disable=None if show_progress else True) as bar:
         def progress(t: float) -> None:
             bar.update(round(t, 1) - bar.n)
 
-        if solver == "kernel":
-            result = run_fmu(model, kernel_fmu(model), experiment, progress,
-                                  solver_settings)
+        if method.solver == "kernel":
+            result = run_fmu(model, kernel_fmu(model), experiment, progress, solver_settings)
         else:
             result = run_reference(model, experiment, progress)
     return Run(model, result, summarize(result, model.dae.index_groups))
-
-
-def write_run(folder: Path, run: Run) -> list[Path]:
-    """summary.json, timeseries.csv and PNG figures of one run into `folder`."""
-    name = run.model.scenario.name
-    title = f"{name}: {run.model.scenario.description}"
-    writers = {
-        "summary.json": json_writer({"scenario": name, **run.summary}),
-        "timeseries.csv": lambda p: run.result.write_csv(p, timeseries_columns(run.result)),
-        "waveforms.png": lambda p: plot_waveforms(run.result, p, title),
-        "pv_loops.png": lambda p: plot_pv_loops({name: run.result}, p),
-    }
-    if "Q_out" in run.result.signals:
-        writers["pump.png"] = lambda p: plot_pump(run.result, p, f"{name}: assist device")
-    return write_outputs(folder, writers)

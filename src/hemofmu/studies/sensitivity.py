@@ -26,6 +26,7 @@ import numpy as np
 from hemofmu.errors import InputError
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
+from hemofmu.solve.event_sensitivity import Sensitivities
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import (
     BEAT_INDICES,
@@ -38,13 +39,8 @@ from hemofmu.solve.indices import (
     total_flow_l_min,
 )
 from hemofmu.solve.reference import SimulationError, State
-from hemofmu.solve.shooting import (
-    Sensitivities,
-    Shooting,
-    SteadyStateSensitivity,
-    shoot,
-    steady_state_sensitivity,
-)
+from hemofmu.solve.shooting import Shooting, shoot
+from hemofmu.solve.steady_sensitivity import SteadyStateSensitivity, steady_state_sensitivity
 
 # statistic -> (factor, exponent): index = factor * integral over the beat / T**exponent
 SMOOTH_STATS = {beat_mean: (1.0, 1), flow_l_min: (ML_S_TO_L_MIN, 1),
