@@ -1,6 +1,6 @@
 """Running a scenario through its FMU with fmpy's low-level API (FMU2Slave).
 
-The master loop is hemofmu.solve.run_loop's, shared with the reference solver:
+The run loop is hemofmu.solve.run_loop's, shared with the reference solver:
 communication steps of the output interval, shortened to land exactly on each beat end and
 on each scenario event (where the parameter is set through fmi2SetReal), and the same
 periodic-steady-state test.
@@ -68,8 +68,8 @@ def parameter_values(model: Model) -> dict[str, float]:
 
 
 def run_fmu(model: Model, fmu: Path, experiment: Experiment,
-                 progress: Callable[[float], None] | None = None,
-                 start_values: dict[str, float] | None = None) -> Result:
+            progress: Callable[[float], None] | None = None,
+            start_values: dict[str, float] | None = None) -> Result:
     """Simulate a scenario through its FMU; same Result layout as the reference solver.
 
     Every parameter is set from `model` before initialization (then `start_values`), so one

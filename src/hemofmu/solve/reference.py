@@ -294,7 +294,7 @@ class ReferenceStepper:
 
 
 def run_reference(model: Model, experiment: Experiment,
-             progress: Callable[[float], None] | None = None) -> Result:
+                  progress: Callable[[float], None] | None = None) -> Result:
     """Run the reference solver from the model's start state; `progress(t)` after each beat."""
     dae = model.dae
     solver = ReferenceSolver(dae, experiment.rtol, experiment.atol)

@@ -76,7 +76,7 @@ def provenance(folder: Path, report: dict) -> list[str]:
 
 
 def run_identification_study(data: Path | None, out: Path, models: Path | None = None,
-                   stored: Setup | None = None) -> dict:
+                             stored: Setup | None = None) -> dict:
     """The whole experiment on the CSV folder `data` (default: the stored rig data); unit
     files into `models` (default out/models). A `stored` setup skips the search (the
     demo's shortcut: the search's outcome stored with the unit)."""
