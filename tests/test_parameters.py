@@ -215,3 +215,32 @@ def test_with_values_checks_like_a_file() -> None:
         with pytest.raises(InputError) as info:
             model.with_values(changes)
         assert info.value.key == key
+
+
+def test_one_resolver_of_parameter_names() -> None:
+    """A full path, an alias and a unique dotted suffix name the same parameter; an ambiguous
+    suffix lists the candidates; an unknown name is an InputError naming origin and name."""
+    dae = load_model("normal").dae
+    for name in ("LH.ventricle.Emax", "Emax_lv"):
+        assert dae.parameter_name(name, "test") == "LH.ventricle.Emax"
+    assert dae.parameter_name("mitral_valve.R_open", "test") == "LH.mitral_valve.R_open"
+    assert dae.p_names[dae.parameter_index("HR", "test")] == "pacemaker.HR"
+    with pytest.raises(InputError) as ambiguous:
+        dae.parameter_name("ventricle.Emax", "test")
+    assert "LH.ventricle.Emax" in ambiguous.value.message
+    assert "RH.ventricle.Emax" in ambiguous.value.message
+    with pytest.raises(InputError) as unknown:
+        dae.parameter_name("no.such", "somewhere.toml")
+    assert (unknown.value.source, unknown.value.key) == ("somewhere.toml", "no.such")
+
+
+def test_parameters_after_events_apply_each_event_in_time_order() -> None:
+    """lvad_start switches the driver on at 30 s: the start values are 0 mmHg, the values
+    after the events 200 and -40 mmHg; nothing else changes."""
+    model = load_model("lvad_start")
+    after = model.parameters_after_events()
+    changed = {model.dae.p_names[k] for k in np.flatnonzero(after != model.parameters)}
+    assert changed == {model.dae.parameter_name(n, "test") for n in ("P_max", "P_min")}
+    assert after[model.dae.parameter_index("P_max", "test")] == 200.0
+    assert after[model.dae.parameter_index("P_min", "test")] == -40.0
+    assert model.value("P_max") == 0.0

@@ -163,6 +163,10 @@ class Dae:
             raise InputError(origin, name, f"ambiguous: {', '.join(matches)}")
         raise InputError(origin, name, unknown)
 
+    def parameter_index(self, name: str, origin: str) -> int:
+        """Position in `p_names` of a user's parameter name (as `parameter_name`)."""
+        return self.p_names.index(self.parameter_name(name, origin))
+
     def index(self, kind: str, name: str) -> int:
         """Position of variable `name` among x, z, u, p, m or y (`kind` is that letter)."""
         names = getattr(self, f"{kind}_names")

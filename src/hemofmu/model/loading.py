@@ -31,11 +31,12 @@ class Model:
     parameters: np.ndarray
 
     def value(self, name: str) -> float:
-        """Current value of a parameter by full or short name."""
-        return float(self.parameters[self.dae.index("p", name)])
+        """Current value of a parameter (full name, alias or unique dotted suffix)."""
+        return float(self.parameters[self.dae.parameter_index(name, "Model.value")])
 
     def with_values(self, changes: dict[str, float]) -> Model:
-        """A copy with some parameters changed (full or short names), checked like a file."""
+        """A copy with some parameters changed (names as `Dae.parameter_name`), checked like a
+        file."""
         values = self.parameters.copy()
         for name, value in changes.items():
             values[checked_index(self.dae, name, value, "Model.with_values")] = value
@@ -54,14 +55,13 @@ class Model:
         run's last beats and its periodic steady state run with; `dae.p_names` order)."""
         values = self.parameters.copy()
         for event in sorted(self.events, key=lambda e: e.time):
-            name = self.dae.parameter_name(event.name, event.entry.origin)
-            values[self.dae.p_names.index(name)] = event.entry.value
+            values[self.dae.parameter_index(event.name, event.entry.origin)] = event.entry.value
         return values
 
 
 def checked_index(dae: Dae, name: str, value: float, source: str) -> int:
     """Index of parameter `name` after checking that `value` is allowed for it."""
-    index = dae.p_names.index(dae.parameter_name(name, source))
+    index = dae.parameter_index(name, source)
     check_value(source, name, value, dae.parameter_specs[dae.p_names[index]])
     return index
 
