@@ -111,7 +111,7 @@ def cmd_identify_vad(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     run = run_identification_study(Path(args.data) if args.data else None, out,
-                         models_root() if args.write else None)
+                                   models_root() if args.write else None)
     report = {k: v for k, v in run.items() if k not in ("flows", "series", "identified")}
     table = comparison_table(report) + "\n\n" + per_series_table(report) + "\n"
     write_outputs(out, {"identification.json": json_writer(report),
