@@ -27,12 +27,11 @@ from hemofmu.solve.reference import ReferenceSolver, ReferenceStepper, State
 from hemofmu.solve.shooting import (
     RESIDUAL_TOLERANCE,
     WARMUP_BEATS,
-    final_parameters,
     period_beats,
     period_end,
+    run_beats,
     scaled_residual,
     shoot,
-    simulate_beats,
     start_state,
 )
 
@@ -44,7 +43,7 @@ def steady_indices(model: Model, solver: ReferenceSolver, s: State) -> dict[str,
     """The summary indices over whole common periods (>= WARMUP_BEATS beats) from s."""
     period = period_beats(model, s.p)
     beats = -(-WARMUP_BEATS // period) * period
-    _, result = simulate_beats(model, solver, s, beats, Experiment(duration=math.inf))
+    _, result = run_beats(model, solver, s, beats, Experiment(duration=math.inf))
     summary = summarize(result, model.dae.index_groups)
     return {k: float(v) for k, v in summary.items()
             if isinstance(v, float) and k not in ("periodic_change", "blood_volume_drift_ml")}
@@ -57,7 +56,7 @@ def beats_to_tolerance(name: str) -> tuple[dict[str, float | int], dict[str, flo
     model = load_model(name)
     experiment = Experiment(duration=math.inf)
     solver = ReferenceSolver(model.dae, experiment.rtol, experiment.atol)
-    p = final_parameters(model)
+    p = model.parameters_after_events()
     stepper = ReferenceStepper(solver, start_state(model, solver, p), experiment)
     moving, period = moving_states(model.dae), period_beats(model, p)
     history = [stepper.states()[moving]]

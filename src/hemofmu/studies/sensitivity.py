@@ -26,6 +26,7 @@ import numpy as np
 from hemofmu.errors import InputError
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
+from hemofmu.solve.event_sensitivity import Sensitivities
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import (
     BEAT_INDICES,
@@ -38,14 +39,8 @@ from hemofmu.solve.indices import (
     total_flow_l_min,
 )
 from hemofmu.solve.reference import SimulationError, State
-from hemofmu.solve.shooting import (
-    Sensitivities,
-    Shooting,
-    SteadyStateSensitivity,
-    final_parameters,
-    shoot,
-    steady_state_sensitivity,
-)
+from hemofmu.solve.shooting import Shooting, shoot
+from hemofmu.solve.steady_sensitivity import SteadyStateSensitivity, steady_state_sensitivity
 
 # statistic -> (factor, exponent): index = factor * integral over the beat / T**exponent
 SMOOTH_STATS = {beat_mean: (1.0, 1), flow_l_min: (ML_S_TO_L_MIN, 1),
@@ -175,14 +170,7 @@ def default_parameters(dae: Dae) -> list[str]:
 
 def resolve_parameters(dae: Dae, names: list[str]) -> list[str]:
     """Full parameter names; an unknown one is an InputError naming it."""
-    resolved = []
-    for name in names:
-        try:
-            resolved.append(dae.p_names[dae.index("p", name)])
-        except KeyError:
-            raise InputError("--parameters", name, "unknown parameter (not in the model)") \
-                from None
-    return resolved
+    return [dae.parameter_name(name, "--parameters") for name in names]
 
 
 Index = SmoothIndex | ValveEventIndex
@@ -209,7 +197,7 @@ def resolve_indices(dae: Dae, names: list[str]) -> list[Index]:
 def steady_model(model: Model) -> Model:
     """The model with its scenario events folded into the parameters (no events left)."""
     scenario = dataclasses.replace(model.scenario, events=())
-    return Model(scenario, model.dae, final_parameters(model))
+    return Model(scenario, model.dae, model.parameters_after_events())
 
 
 @dataclass(frozen=True)
