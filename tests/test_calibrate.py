@@ -11,15 +11,9 @@ import pytest
 from hemofmu.cli import main
 from hemofmu.errors import InputError
 from hemofmu.model import load_model
-from hemofmu.studies.calibrate import (
-    BASELINE,
-    Condition,
-    Fit,
-    Targets,
-    calibrate,
-    index_unit,
-    load_targets,
-)
+from hemofmu.solve.catalogue import index_record
+from hemofmu.studies.calibrate import Fit, calibrate
+from hemofmu.studies.calibration_targets import BASELINE, Condition, Targets, load_targets
 from hemofmu.studies.identifiability import COLLINEARITY_LIMIT, collinearity_index, scaled_matrix
 
 CO = 'cardiac_output_l_min = { value = 5.0, unit = "L/min", sigma = 0.1 }'
@@ -34,7 +28,7 @@ PRELOAD_REDUCED = -1000.0  # ml: lhf's second measured condition, 1 l less circu
 
 def target_table(values: dict[str, float], relative_sigma: float) -> list[str]:
     """TOML lines: each index with its unit and sigma = relative_sigma * |value|."""
-    return [f'{k} = {{ value = {v!r}, unit = "{index_unit(k)}", '
+    return [f'{k} = {{ value = {v!r}, unit = "{index_record(k).unit}", '
             f"sigma = {relative_sigma * abs(v)!r} }}" for k, v in values.items()]
 
 

@@ -7,17 +7,16 @@ import pytest
 
 from hemofmu.errors import InputError
 from hemofmu.model import load_model
-from hemofmu.solve.indices import (
-    BEAT_INDICES,
+from hemofmu.solve.beat_statistics import (
     beat_max,
     beat_mean,
     beat_min,
-    check_index_groups,
     ejection_fraction,
     flow_l_min,
     stroke_volume,
-    summarize,
 )
+from hemofmu.solve.catalogue import statistic_indices
+from hemofmu.solve.indices import check_index_groups, summarize
 from hemofmu.solve.result import Result
 
 PERIOD = 0.8
@@ -99,7 +98,7 @@ def test_summary_averages_whole_pump_periods() -> None:
 
 def test_summary_has_exactly_the_indices_of_its_groups() -> None:
     summary = summarize(synthetic(), ("heart",))
-    heart = {key for key, (group, _, _) in BEAT_INDICES.items() if group == "heart"}
+    heart = {record.key for record in statistic_indices(("heart",))}
     assert heart <= set(summary)
     assert "coronary_flow_ml_min" not in summary
 

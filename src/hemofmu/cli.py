@@ -12,27 +12,21 @@ from fmpy.fmi1 import FMICallException
 from hemofmu.codegen.build import BuildError
 from hemofmu.errors import InputError
 from hemofmu.model.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
+from hemofmu.solve.catalogue import index_record
 from hemofmu.solve.reference import SimulationError
 from hemofmu.studies.commands import add_study_commands
 
-TABLE_KEYS = (
-    ("cardiac_output_l_min", "cardiac output", "L/min"),
-    ("aortic_systolic_mmhg", "aortic systolic", "mmHg"),
-    ("aortic_diastolic_mmhg", "aortic diastolic", "mmHg"),
-    ("aortic_mean_mmhg", "aortic mean", "mmHg"),
-    ("la_mean_mmhg", "left atrial mean", "mmHg"),
-    ("ra_mean_mmhg", "right atrial mean", "mmHg"),
-    ("pa_systolic_mmhg", "pulmonary arterial systolic", "mmHg"),
-    ("pa_diastolic_mmhg", "pulmonary arterial diastolic", "mmHg"),
-    ("lv_ejection_fraction", "LV ejection fraction", "-"),
-    ("blood_volume_drift_ml", "blood volume drift", "ml"),
-)
+TABLE_INDICES = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic_mmhg",
+                 "aortic_mean_mmhg", "la_mean_mmhg", "ra_mean_mmhg", "pa_systolic_mmhg",
+                 "pa_diastolic_mmhg", "lv_ejection_fraction", "blood_volume_drift_ml")
 
 
 def format_table(summary: dict) -> str:
-    """A short text table of the main indices of one summary."""
-    lines = [f"{label:<30} {summary[key]:>10.3f} {unit}" for key, label, unit in TABLE_KEYS
-             if key in summary]
+    """A short text table of the main indices of one summary (labels and units from the
+    index catalogue)."""
+    records = [index_record(key) for key in TABLE_INDICES if key in summary]
+    lines = [f"{r.label:<30} {r.format(summary[r.key]):>10} {r.unit if r.unit != '1' else ''}"
+             .rstrip() for r in records]
     lines.append(f"{'periodic steady state':<30} {summary['periodic_steady_state']!s:>10} "
                  f"({summary['beats_simulated']} beats)")
     return "\n".join(lines)
@@ -157,12 +151,8 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     """Exact index sensitivities at periodic steady state; json, csv, heat map, tornado."""
     from hemofmu.model import load_model
     from hemofmu.output.files import json_writer, write_outputs
-    from hemofmu.studies.sensitivity import (
-        plot_heat_map,
-        plot_tornado,
-        sensitivity_study,
-        write_csv,
-    )
+    from hemofmu.studies.sensitivity import sensitivity_study
+    from hemofmu.studies.sensitivity_output import plot_heat_map, plot_tornado, write_csv
 
     study = sensitivity_study(load_model(args.scenario), args.parameters, args.indices)
     out = Path(args.out)
@@ -181,7 +171,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     """Fit parameters to measured indices; write calibration.json and a scenario file."""
     from hemofmu.model import load_model
     from hemofmu.output.files import json_writer, write_outputs
-    from hemofmu.studies.calibrate import Z95, calibrate, load_targets, scenario_text
+    from hemofmu.studies.calibrate import Z95, calibrate, load_targets
+    from hemofmu.studies.calibrated_scenario import scenario_text
 
     model = load_model(args.scenario)
     path = Path(args.targets)

@@ -13,11 +13,12 @@ from hemofmu.model import load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.files import write_outputs
 from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_pump, plot_pv_loops
-from hemofmu.studies.sensitivity import (
+from hemofmu.solve.catalogue import index_record
+from hemofmu.studies.sensitivity import sensitivity_study
+from hemofmu.studies.sensitivity_output import (
     floquet_text,
     plot_heat_map,
     plot_tornado,
-    sensitivity_study,
     top_table,
 )
 from hemofmu.vad.elastance_fit import fit_and_validate, plot_fit
@@ -37,15 +38,14 @@ FIG2_SCENARIOS = ("normal", "lhf", "lvad")
 
 
 def index_table(runs: dict[str, Run]) -> str:
-    """A Markdown table: one row per index, one column per scenario."""
+    """A Markdown table: one row per index (its label and unit from the index catalogue,
+    values in the unit's decimals; blank where a model lacks it), one column per scenario."""
     names = list(runs)
-    lines = ["| index | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
-    for key in REPORT_KEYS:
-        cells = []
-        for name in names:
-            value = runs[name].summary.get(key, "")
-            cells.append(f"{value:.3f}" if isinstance(value, float) else str(value))
-        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    lines = ["| index | " + " | ".join(names) + " |", "|---" + "|--:" * len(names) + "|"]
+    for record in map(index_record, REPORT_KEYS):
+        cells = [record.format(runs[name].summary[record.key])
+                 if record.key in runs[name].summary else "" for name in names]
+        lines.append(f"| {record.heading} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

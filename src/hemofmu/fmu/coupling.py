@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from hemofmu.fmu.instance import FmuInstance
-from hemofmu.fmu.simulate import HEART_PHASE, beats_from_phase
+from hemofmu.fmu.simulate import beats_from_phase
+from hemofmu.solve.catalogue import HEART_PHASE, INDEX_GROUPS  # every group: recorded here
 from hemofmu.solve.indices import summarize
 from hemofmu.solve.result import Result
 
@@ -22,7 +23,6 @@ PUMP_SIGNALS = ("Q_in", "Q_out", "V_vad", "phi_vad", "fill_vad", "full_fill_vad"
 CIRCULATION_SIGNALS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_ap", "Q_ao",
                        "Q_pu", "Q_art", "P_ven", "P_lcx", "P_lad", "Q_mi", "V_total", "Q_cv",
                        "Q_sa", HEART_PHASE)
-INDEX_GROUPS = ("heart", "coronary", "pump")  # what the recorded signals support
 
 
 @dataclass(frozen=True)

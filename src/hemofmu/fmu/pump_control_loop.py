@@ -18,7 +18,7 @@ import numpy as np
 
 from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.pump_controller import BeatReading, DriverSetting, PumpController
-from hemofmu.solve.indices import ML_S_TO_L_MIN
+from hemofmu.solve.beat_statistics import ML_S_TO_L_MIN
 
 RECORD_INTERVAL = 0.01  # s
 PAST_ONSET = 1e-3  # s: the step ends this far past the predicted onset, so the onset is in it

@@ -17,12 +17,11 @@ from hemofmu.codegen.variables import fmi_name
 from hemofmu.fmu.instance import FmuInstance
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
+from hemofmu.solve.catalogue import HEART_PHASE
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.master_loop import run_loop
 from hemofmu.solve.periodic import whole_beat_starts
 from hemofmu.solve.result import Result
-
-HEART_PHASE = "phi_heart"  # the netlist symbol of the heart's beat clock (beats), an output
 
 
 class FmuStepper:

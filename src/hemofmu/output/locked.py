@@ -4,9 +4,10 @@ of measured indices is rendered from these files and nowhere else.
 
     hemofmu lock-references          regenerate tests/reference/*.json and the README table
 
-Tolerances: 0.5 % relative for every index, plus an absolute floor by unit for indices near
-zero (LOCK_ATOL). Run facts (beats simulated, events located, the last periodic change) are
-not locked: they are properties of a solver, not of the model.
+Tolerances: 0.5 % relative for every index (LOCK_RTOL), plus an absolute floor for indices
+near zero, by unit or the index's own (its record in hemofmu.solve.catalogue). Run facts the
+catalogue marks as not locked (beats simulated, events located, the last periodic change)
+are properties of a solver, not of the model.
 """
 
 from __future__ import annotations
@@ -15,12 +16,9 @@ import json
 import math
 from pathlib import Path
 
-LOCK_RTOL = 5e-3
-LOCK_ATOL = {"_mmhg": 0.05, "_ml_s": 0.05, "_ml_min": 0.5, "_l_min": 0.005, "_ml": 0.1,
-             "_bpm": 0.01, "_drift_ml": 1e-6}
-FRACTION_ATOL = 2e-3  # indices without a unit suffix: fractions and ejection fractions
-NOT_LOCKED = {"periodic_change", "beats_simulated", "beats_averaged", "mode_events_located",
-              "pump_beats_averaged"}
+from hemofmu.solve.catalogue import INDICES, LOCK_RTOL, index_record
+
+NOT_LOCKED = frozenset(r.key for r in INDICES if not r.locked)
 README_ROWS = (
     ("cardiac output (native), L/min", "cardiac_output_l_min", 2),
     ("total systemic flow, L/min", "total_systemic_flow_l_min", 2),
@@ -45,23 +43,18 @@ README_BEGIN = "<!-- locked-indices:begin (hemofmu lock-references) -->"
 README_END = "<!-- locked-indices:end -->"
 
 
-def absolute_tolerance(key: str) -> float:
-    """The absolute floor of the tolerance of an index, from its unit suffix."""
-    matches = [suffix for suffix in LOCK_ATOL if key.endswith(suffix)]
-    return LOCK_ATOL[max(matches, key=len)] if matches else FRACTION_ATOL
-
-
 def locked_entries(summary: dict) -> dict[str, dict]:
-    """The lockable indices of a summary with their tolerances."""
+    """The lockable indices of a summary with their tolerances; a key the catalogue lacks
+    is a KeyError (give the index a record first)."""
     entries = {}
     for key, value in summary.items():
-        if key in NOT_LOCKED or isinstance(value, str):
+        if key in NOT_LOCKED:
             continue
+        record = index_record(key)
         if isinstance(value, bool):
             entries[key] = {"value": value}
-        elif isinstance(value, int | float):
-            entries[key] = {"value": float(value), "rtol": LOCK_RTOL,
-                            "atol": absolute_tolerance(key)}
+        else:
+            entries[key] = {"value": float(value), "rtol": LOCK_RTOL, "atol": record.lock_atol}
     return entries
 
 

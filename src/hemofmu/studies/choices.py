@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from hemofmu.errors import InputError
-from hemofmu.solve.indices import BEAT_INDICES, WINDOW_INDICES
+from hemofmu.solve.catalogue import statistic_indices
 
 METHODS = ("sobol", "morris")
 DEFAULT_INDICES = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg")
 COHORT_INDICES = ("total_systemic_flow_l_min", "la_mean_mmhg", "aortic_mean_mmhg",
                   "cardiac_output_l_min")
-KNOWN_INDICES = ("heart_rate_bpm", *BEAT_INDICES, *WINDOW_INDICES)
+KNOWN_INDICES = tuple(record.key for record in statistic_indices())
 
 
 def checked_indices(indices: tuple[str, ...]) -> tuple[str, ...]:
