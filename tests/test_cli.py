@@ -23,9 +23,10 @@ SUMMARY_KEYS = {
     "coronary_venous_max_mmhg", "capillary_to_vein_min_ml_s",
 }
 CSV_HEADER = ["t", "P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_vs", "P_ap",
-              "P_vp", "Q_ao", "Q_mi", "Q_tr", "Q_pu", "V_total",
+              "P_vp", "Q_ao", "Q_mi", "Q_tr", "Q_pu",
               "P_lca", "P_lcx", "P_lad", "P_ven", "Q_art", "Q_lcx1", "Q_lad1", "Q_lcx2",
-              "Q_lad2", "Q_ven", "Q_ex", "V_lcx", "V_lad", "V_ven"]
+              "Q_lad2", "Q_ven", "Q_ex", "V_lcx", "V_lad", "V_ven", "Q_cv", "Q_sa",
+              "phi_heart", "e_atrial", "open_mi", "open_ao", "open_tr", "open_pu", "V_total"]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 LA_C = 'C = { value = 19.23, unit = "ml/mmHg", source = "Ursino 1998 (C_la)" }'
 

@@ -12,7 +12,7 @@ from hemofmu.fmu.scenario_run import Run, run_scenario, write_run
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.files import write_outputs
-from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_pump, plot_pv_loops
+from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_panels, plot_pv_loops
 from hemofmu.solve.catalogue import index_record
 from hemofmu.studies.sensitivity import sensitivity_study
 from hemofmu.studies.sensitivity_output import (
@@ -133,8 +133,9 @@ def build_report(out: Path) -> Path:
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
         "pv_loops.png": lambda p: plot_pv_loops({n: r.result for n, r in runs.items()}, p),
-        "fig8_pump.png": lambda p: plot_pump(runs["lvad"].result, p,
-                                             "POLVAD in lvad: modelled output and input flow"),
+        "fig8_pump.png": lambda p: plot_panels(runs["lvad"].result,
+                                               runs["lvad"].model.dae.plots["pump"], p,
+                                               "POLVAD in lvad: modelled output and input flow"),
         "pv_unloading.png": lambda p: plot_pv_loops(
             {n: runs[n].result for n in ("lhf", "lvad", "lvad_counter") if n in runs}, p),
         "vad_fit.png": lambda p: plot_fit(fit, p),

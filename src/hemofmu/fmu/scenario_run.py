@@ -13,7 +13,7 @@ from hemofmu.fmu.settings import parse_settings
 from hemofmu.fmu.simulate import simulate_fmu
 from hemofmu.model import Model, load_model
 from hemofmu.output.files import json_writer, timeseries_columns, write_outputs
-from hemofmu.output.plots import plot_pump, plot_pv_loops, plot_waveforms
+from hemofmu.output.plots import plot_panels, plot_pv_loops
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.indices import check_index_groups, summarize
 from hemofmu.solve.reference import simulate
@@ -80,15 +80,15 @@ def run_scenario(name: str, duration: float | None = None, show_progress: bool =
 
 
 def write_run(folder: Path, run: Run) -> list[Path]:
-    """summary.json, timeseries.csv and PNG figures of one run into `folder`."""
-    name = run.model.scenario.name
+    """summary.json, timeseries.csv and PNG figures (the netlist's [plots], PV loops) of one
+    run into `folder`."""
+    name, dae = run.model.scenario.name, run.model.dae
     title = f"{name}: {run.model.scenario.description}"
     writers = {
         "summary.json": json_writer({"scenario": name, **run.summary}),
-        "timeseries.csv": lambda p: run.result.write_csv(p, timeseries_columns(run.result)),
-        "waveforms.png": lambda p: plot_waveforms(run.result, p, title),
+        "timeseries.csv": lambda p: run.result.write_csv(p, timeseries_columns(dae, run.result)),
+        **{f"{figure}.png": lambda p, panels=panels: plot_panels(run.result, panels, p, title)
+           for figure, panels in dae.plots.items()},
         "pv_loops.png": lambda p: plot_pv_loops({name: run.result}, p),
     }
-    if "Q_out" in run.result.signals:
-        writers["pump.png"] = lambda p: plot_pump(run.result, p, f"{name}: assist device")
     return write_outputs(folder, writers)

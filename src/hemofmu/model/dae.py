@@ -64,6 +64,8 @@ class Dae:
     descriptions: dict[str, str] = field(default_factory=dict)  # variable name -> what it is
     symbols: dict[str, str] = field(default_factory=dict)  # the netlist's symbol -> path
     study_parameters: tuple[str, ...] = ()  # a global analysis's default parameters
+    plots: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=dict)  # a run's
+    #   figures (the netlist's [plots]): NAME -> panel label -> symbols
 
     @property
     def inputs(self) -> list[ca.SX]:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from hemofmu.components import REGISTRY
@@ -11,7 +11,7 @@ from hemofmu.errors import InputError
 from hemofmu.model.parameters import read_toml, toml_number
 
 NETLIST_KEYS = {"description", "components", "blocks", "connections", "signals", "outputs",
-                "aliases", "inputs", "indices", "study_parameters"}
+                "aliases", "inputs", "indices", "study_parameters", "plots"}
 BLOCK_KEYS = {"description", "components", "connections", "ports", "signals"}
 
 
@@ -37,6 +37,8 @@ class Netlist:
     inputs: dict[str, tuple[str, float]]
     indices: tuple[str, ...] = ()  # the summary's index groups (hemofmu.solve.indices)
     study_parameters: tuple[str, ...] = ()  # what a global analysis varies by default
+    plots: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=dict)  # a run's
+    #   figures: NAME -> panel label -> the symbols drawn in it
 
 
 def _instance(source: str, path: str, raw: object) -> Instance:
@@ -100,6 +102,15 @@ def _names(source: str, key: str, raw: object) -> tuple[str, ...]:
     if not isinstance(raw, list) or not all(isinstance(g, str) for g in raw):
         raise InputError(source, key, "expected a list of names")
     return tuple(dict.fromkeys(raw))
+
+
+def _plots(source: str, raw: object) -> dict[str, dict[str, tuple[str, ...]]]:
+    """`[plots.NAME]`: panel label -> list of symbols, per figure NAME.png of a run."""
+    figures = {}
+    for name, panels in _table(source, "plots", raw).items():
+        figures[name] = {label: _names(source, f"plots.{name}.{label}", symbols)
+                         for label, symbols in _table(source, f"plots.{name}", panels).items()}
+    return figures
 
 
 def _merge(base: dict, child: dict) -> dict:
@@ -179,4 +190,5 @@ def load_netlist(path: Path) -> Netlist:
         inputs=_inputs(source, data.get("inputs", {})),
         indices=_names(source, "indices", data.get("indices", [])),
         study_parameters=_names(source, "study_parameters", data.get("study_parameters", [])),
+        plots=_plots(source, data.get("plots", {})),
     )

@@ -164,6 +164,22 @@ def _outputs(netlist: Netlist, scopes: list[Scope], states: list[Variable],
     return names, exprs
 
 
+def _checked_plots(netlist: Netlist, units: dict[str, str],
+                   recorded: set[str]) -> dict[str, dict[str, tuple[str, ...]]]:
+    """The netlist's [plots], each symbol recorded and every panel's symbols in one unit."""
+    for name, panels in netlist.plots.items():
+        for label, symbols in panels.items():
+            where = f"plots.{name}.{label}"
+            unknown = [s for s in symbols if s not in recorded]
+            if unknown or not symbols:
+                raise InputError(netlist.source, where, f"no output named {unknown[0]!r}"
+                                 if unknown else "an empty panel")
+            if len({units.get(s, "") for s in symbols}) > 1:
+                raise InputError(netlist.source, where, "signals of different units: "
+                                 + ", ".join(f"{s} ({units.get(s, '')})" for s in symbols))
+    return netlist.plots
+
+
 def _descriptions(netlist: Netlist, scopes: list[Scope],
                   variables: list[Variable]) -> dict[str, str]:
     """What each named variable is: the components' words; a netlist symbol adds its path."""
@@ -275,4 +291,5 @@ def flatten(netlist: Netlist) -> Dae:
         index_groups=netlist.indices,
         symbols=dict(netlist.outputs),
         study_parameters=netlist.study_parameters,
+        plots=_checked_plots(netlist, units, {*y_names, *(v.name for v in states)}),
     )

@@ -8,21 +8,14 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from hemofmu.model.dae import Dae
 from hemofmu.solve.result import Result
 
-TIMESERIES_COLUMNS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_vs", "P_ap",
-                      "P_vp", "Q_ao", "Q_mi", "Q_tr", "Q_pu", "V_total",
-                      # coronary circulation (when the model has it)
-                      "P_lca", "P_lcx", "P_lad", "P_ven", "Q_art", "Q_lcx1", "Q_lad1", "Q_lcx2",
-                      "Q_lad2", "Q_ven", "Q_ex", "V_lcx", "V_lad", "V_ven",
-                      # assist device (when the model has one)
-                      "P_pn", "P_in", "P_out", "Q_in", "Q_out", "V_vad", "fill_vad",
-                      "full_fill_vad", "full_empty_vad")
 
-
-def timeseries_columns(result: Result, extra: tuple[str, ...] = ()) -> list[str]:
-    """The standard columns present in this result, then any extra ones."""
-    return [c for c in (*TIMESERIES_COLUMNS, *extra) if c in result.signals]
+def timeseries_columns(dae: Dae, result: Result) -> list[str]:
+    """timeseries.csv's columns: every output symbol of the netlist ([outputs], in its
+    order), then V_total - those the result holds."""
+    return [c for c in (*dae.symbols, "V_total") if c in result.signals]
 
 
 def write_outputs(folder: Path, writers: dict[str, Callable[[Path], None]]) -> list[Path]:

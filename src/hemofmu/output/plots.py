@@ -1,4 +1,5 @@
-"""Figures: pressure waveforms, PV loops and the paper's Fig. 2 (PNG via matplotlib Agg)."""
+"""Figures of runs: the panels a netlist names ([plots]), PV loops, the paper's Fig. 2 and the
+atrial kick (PNG via matplotlib Agg)."""
 
 from __future__ import annotations
 
@@ -36,18 +37,20 @@ def _last(result: Result, beats: int) -> tuple:
     return result.t[mask] - a, mask
 
 
-def plot_waveforms(result: Result, path: Path, title: str, beats: int = 3) -> None:
-    """Left and right heart pressures (mmHg) and valve flows (ml/s) over the last beats."""
+def plot_panels(result: Result, panels: dict[str, tuple[str, ...]], path: Path, title: str,
+                beats: int = 3) -> None:
+    """Stacked panels over the last `beats` beats, one per entry (label -> the symbols drawn
+    in it, a netlist's [plots.NAME]); each y label is the panel's and its signals' unit."""
     t, mask = _last(result, beats)
-    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
-    for name in ("P_lv", "P_as", "P_la"):
-        axes[0].plot(t, result[name][mask], label=name)
-    for name in ("P_rv", "P_ap", "P_ra"):
-        axes[1].plot(t, result[name][mask], label=name)
-    for name in ("Q_ao", "Q_mi", "Q_pu", "Q_tr"):
-        axes[2].plot(t, result[name][mask], label=name)
-    label_stack(axes, ("left heart, mmHg", "right heart, mmHg", "valve flow, ml/s"),
-                "time in window, s", title)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.5 + 2.5 * len(panels)), sharex=True,
+                             squeeze=False)
+    axes = list(axes[:, 0])
+    for ax, symbols in zip(axes, panels.values(), strict=True):
+        for name in symbols:
+            ax.plot(t, result[name][mask], label=name)
+    ylabels = tuple(f"{label}, {result.units.get(symbols[0]) or '-'}"
+                    for label, symbols in panels.items())
+    label_stack(axes, ylabels, "time in window, s", title)
     finish(fig, axes, path)
 
 
@@ -75,21 +78,6 @@ def plot_fig2(results: dict[str, Result], path: Path, beats: int = 3) -> None:
     axes[1].set_ylabel("P_as, mmHg")
     axes[1].set_xlabel("time in window, s")
     axes[0].set_title("Atrial and arterial pressure (paper Fig. 2)")
-    finish(fig, axes, path)
-
-
-def plot_pump(result: Result, path: Path, title: str, seconds: float = 3.0) -> None:
-    """Modelled pump output and input flow, chamber volume and driver pressure."""
-    end = result.t[-1]
-    mask = result.t >= end - seconds
-    t = result.t[mask] - (end - seconds)
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
-    axes[0].plot(t, result["Q_out"][mask], label="Q_out")
-    axes[0].plot(t, result["Q_in"][mask], label="Q_in", alpha=0.8)
-    axes[1].plot(t, result["V_vad"][mask], color="tab:green", label="V_vad")
-    axes[2].plot(t, result["P_pn"][mask], color="tab:red", label="P_pn")
-    label_stack(axes, ("pump flow, ml/s", "chamber volume, ml", "driver pressure, mmHg"),
-                "time in window, s", title)
     finish(fig, axes, path)
 
 
