@@ -151,3 +151,22 @@ def test_a_panel_naming_no_output_is_refused(models_copy: Path, edit) -> None:
     edit(models_copy / "circulation.toml", '"valve flow" = ["Q_ao",', '"valve flow" = ["Q_xx",')
     with pytest.raises(InputError, match=r"plots\.waveforms\.valve flow.*'Q_xx'"):
         load_model("normal", models_copy)
+
+
+def test_the_report_and_the_cli_show_labels_units_and_the_units_decimals() -> None:
+    from types import SimpleNamespace
+
+    from hemofmu.cli import format_table
+    from hemofmu.demo.report import index_table
+
+    summary = {"cardiac_output_l_min": 5.1712, "lv_ejection_fraction": 0.56512,
+               "aortic_mean_mmhg": 91.708, "periodic_steady_state": True, "beats_simulated": 12}
+    table = index_table({"normal": SimpleNamespace(summary=summary),
+                         "empty": SimpleNamespace(summary={})}).splitlines()
+    assert "| cardiac output, L/min | 5.17 |  |" in table
+    assert "| LV ejection fraction | 0.565 |  |" in table
+    assert "| periodic steady state | yes |  |" in table
+    assert "| beats simulated | 12 |  |" in table
+    assert not any("_mmhg" in line or "_l_min" in line for line in table)
+    text = format_table(summary)
+    assert "aortic mean" in text and "91.7 mmHg" in text

@@ -19,6 +19,7 @@ from pathlib import Path
 from hemofmu.solve.catalogue import INDICES, LOCK_RTOL, index_record
 
 NOT_LOCKED = frozenset(r.key for r in INDICES if not r.locked)
+# the README's compact rows: (label, catalogue keys joined by '/', decimals)
 README_ROWS = (
     ("cardiac output (native), L/min", "cardiac_output_l_min", 2),
     ("total systemic flow, L/min", "total_systemic_flow_l_min", 2),
@@ -98,6 +99,8 @@ def readme_table(locked: dict[str, dict], rows: tuple[tuple[str, str, int], ...]
     lines = ["| index | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for label, keys, decimals in rows:
         cells = []
+        for key in keys.split("/"):
+            index_record(key)  # a row names catalogue indices only
         for name in columns:
             values = [locked[name].get(key, {}).get("value") for key in keys.split("/")]
             cells.append(" / ".join(f"{v:.{decimals}f}" for v in values if v is not None))

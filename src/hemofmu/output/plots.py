@@ -51,6 +51,7 @@ def plot_panels(result: Result, panels: dict[str, tuple[str, ...]], path: Path, 
     ylabels = tuple(f"{label}, {result.units.get(symbols[0]) or '-'}"
                     for label, symbols in panels.items())
     label_stack(axes, ylabels, "time in window, s", title)
+    axes[0].title.set(fontsize=9, wrap=True)  # a scenario's description can be long
     finish(fig, axes, path)
 
 

@@ -8,8 +8,10 @@ absolute floor of its locked tolerance and how it is shown. The summary (solve/i
 the locked references (output/locked.py), the sensitivity study and the calibration targets
 (studies/), the CLI's table and the demo report all read these records.
 
-A new index is one entry in INDICES (see docs, "adding an index"); a new unit one row of
-UNITS.
+A new index is one entry in INDICES (worked example: tests/test_catalogue.py,
+test_a_new_index_is_one_catalogue_entry); a new unit one row of UNITS. Signals are the
+netlists' business: a netlist's [outputs] are the columns of timeseries.csv and its [plots]
+the panels of a run's figures.
 """
 
 from __future__ import annotations
