@@ -11,14 +11,15 @@ from hemofmu.demo.vad_identification import identification_section
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.files import write_outputs
-from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_pump, plot_pv_loops
+from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_panels, plot_pv_loops
 from hemofmu.run.scenario import Run, run_scenario
 from hemofmu.run.writing import write_run
-from hemofmu.studies.sensitivity import (
+from hemofmu.solve.catalogue import index_record
+from hemofmu.studies.sensitivity import sensitivity_study
+from hemofmu.studies.sensitivity_output import (
     floquet_text,
     plot_heat_map,
     plot_tornado,
-    sensitivity_study,
     top_table,
 )
 from hemofmu.vad.elastance_fit import fit_and_validate, plot_fit
@@ -38,15 +39,14 @@ FIG2_SCENARIOS = ("normal", "lhf", "lvad")
 
 
 def index_table(runs: dict[str, Run]) -> str:
-    """A Markdown table: one row per index, one column per scenario."""
+    """A Markdown table: one row per index (its label and unit from the index catalogue,
+    values in the unit's decimals; blank where a model lacks it), one column per scenario."""
     names = list(runs)
-    lines = ["| index | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
-    for key in REPORT_KEYS:
-        cells = []
-        for name in names:
-            value = runs[name].summary.get(key, "")
-            cells.append(f"{value:.3f}" if isinstance(value, float) else str(value))
-        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    lines = ["| index | " + " | ".join(names) + " |", "|---" + "|--:" * len(names) + "|"]
+    for record in map(index_record, REPORT_KEYS):
+        cells = [record.format(runs[name].summary[record.key])
+                 if record.key in runs[name].summary else "" for name in names]
+        lines.append(f"| {record.heading} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -134,8 +134,9 @@ def build_report(out: Path) -> Path:
     write_outputs(out, {
         "fig2_pressures.png": lambda p: plot_fig2(fig2, p),
         "pv_loops.png": lambda p: plot_pv_loops({n: r.result for n, r in runs.items()}, p),
-        "fig8_pump.png": lambda p: plot_pump(runs["lvad"].result, p,
-                                             "POLVAD in lvad: modelled output and input flow"),
+        "fig8_pump.png": lambda p: plot_panels(runs["lvad"].result,
+                                               runs["lvad"].model.dae.plots["pump"], p,
+                                               "POLVAD in lvad: modelled output and input flow"),
         "pv_unloading.png": lambda p: plot_pv_loops(
             {n: runs[n].result for n in ("lhf", "lvad", "lvad_counter") if n in runs}, p),
         "vad_fit.png": lambda p: plot_fit(fit, p),
