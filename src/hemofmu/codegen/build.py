@@ -1,7 +1,12 @@
-"""Building the FMU: generate C from the Dae, compile the shared object, zip the .fmu."""
+"""Building the FMU: generate C from the Dae, compile the shared object, zip the .fmu.
+
+One digest of everything the FMU is made from (fmu_digest) is both its GUID and, in the
+kernel cache (codegen/cache.py), its key.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import shutil
 import subprocess
@@ -15,15 +20,17 @@ import casadi as ca
 import fmpy
 import numpy as np
 
+from hemofmu import __version__
 from hemofmu.codegen.kernel import RADAU_C, SEPARATE_FILES, generate_kernel, kernel_functions
 from hemofmu.codegen.render import model_description, model_header
 from hemofmu.codegen.stage_lu import stage_lu
 from hemofmu.codegen.stage_lu_c import stage_lu_header, stage_lu_source
-from hemofmu.codegen.variables import variable_table
+from hemofmu.codegen.variables import FmiVariable, variable_table
 from hemofmu.errors import InputError
 from hemofmu.model.dae import Dae
 
-RUNTIME = Path(__file__).parent / "runtime"
+CODEGEN = Path(__file__).parent
+RUNTIME = CODEGEN / "runtime"
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 CFLAGS = ("-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-fPIC",
           "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=",
@@ -64,18 +71,46 @@ def kernel_sizes(functions: list[ca.Function]) -> dict[str, int]:
     }
 
 
+def fmu_table(spec: FmuSpec) -> list[FmiVariable]:
+    """The FMI variable table of `spec` (modelDescription.xml and hm_model.h)."""
+    return variable_table(spec.dae, spec.parameters,
+                          dict(zip(spec.dae.u_names, spec.dae.u_start, strict=True)))
+
+
+def fmu_digest(spec: FmuSpec) -> str:
+    """SHA-256 (hex) of everything the FMU of `spec` is generated from, but the parameters'
+    start values: the flat model's functions and metadata, the whole variable table
+    (names, units, descriptions, bounds, input starts, solver settings), identifier,
+    description and FMI types, this package's code generators and flags, the runtime's C
+    sources, the hemofmu, casadi and fmpy versions. Parameter values are left out because
+    a runner sets every parameter before initialization (codegen/cache.py), so that the
+    scenarios of one netlist share one kernel."""
+    dae = spec.dae
+    digest = hashlib.sha256(f"hemofmu {__version__} casadi {ca.__version__} fmpy "
+                            f"{fmpy.__version__} {spec.identifier} {spec.description!r} "
+                            f"{spec.fmi_types}".encode())
+    for function in (dae.f_dae, dae.f_guard, dae.f_output, dae.f_latch, dae.f_start,
+                     dae.f_constraint):
+        digest.update(function.serialize().encode())
+    table = [dataclasses.replace(v, start=None) if v.kind == "parameter" else v
+             for v in fmu_table(spec)]
+    digest.update(repr((table, dae.z_names, dae.m_names, dae.d_names, dae.d_start,
+                        sorted(dae.aliases.items()),
+                        [dae.parameter_specs[n] for n in dae.p_names],
+                        dae.constraint_messages)).encode())
+    for source in sorted([*RUNTIME.iterdir(), *CODEGEN.glob("*.py")]):
+        digest.update(source.name.encode())
+        digest.update(source.read_bytes())
+    return digest.hexdigest()
+
+
 def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
     """Write all C sources into `folder`; returns (guid, modelDescription text)."""
     folder.mkdir(parents=True, exist_ok=True)
     functions = kernel_functions(spec.dae)
-    digest = hashlib.sha256()
-    for name in generate_kernel(functions, str(folder)):
-        digest.update((folder / name).read_bytes())
-    table = variable_table(spec.dae, spec.parameters,
-                           dict(zip(spec.dae.u_names, spec.dae.u_start, strict=True)))
-    digest.update(repr([(v.name, v.vr, v.start, v.variability) for v in table]).encode())
-    digest.update(spec.identifier.encode())
-    guid = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"
+    generate_kernel(functions, str(folder))
+    table = fmu_table(spec)
+    guid = "{" + str(uuid.UUID(fmu_digest(spec)[:32])) + "}"
     (folder / "hm_model.h").write_text(model_header(table, kernel_sizes(functions), guid,
                                                     spec.fmi_types, RADAU_C,
                                                     spec.dae.constraint_messages,

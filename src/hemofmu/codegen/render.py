@@ -6,7 +6,7 @@ import math
 from xml.sax.saxutils import quoteattr
 
 from hemofmu import __version__
-from hemofmu.codegen.variables import SOLVER_SETTINGS, FmiVariable, offsets
+from hemofmu.codegen.variables import DEFAULT_STEP, SETTINGS, STEP_BOUNDS, FmiVariable, offsets
 
 # A state's typical magnitude in its unit, the absolute part of its local error scale
 # error_tolerance (typical + |x|); 1 for every unit not listed. Flows: 100 ml/s, a cardiac
@@ -52,7 +52,7 @@ def model_description(table: list[FmiVariable], identifier: str, guid: str, desc
               '    <Category name="logStatusError"/>', '    <Category name="logAll"/>',
               "  </LogCategories>",
               f'  <DefaultExperiment startTime="0" stopTime="10" '
-              f'stepSize="{SOLVER_SETTINGS[1][2]}"/>',
+              f'stepSize="{DEFAULT_STEP}"/>',
               "  <ModelVariables>"]
     for var in table:
         initial = f' initial="{var.initial}"' if var.initial else ""
@@ -83,6 +83,14 @@ def _c_double(value: float) -> str:
     return repr(float(value))
 
 
+def solver_settings_macro(solver: dict[str, FmiVariable]) -> str:
+    """HM_SOLVER_SETTINGS(X): X(field, value reference, start value) per solver setting, in
+    the table's order; the runtime declares, defaults and looks up the settings with it."""
+    entries = [f"X({SETTINGS[name].field}, {var.vr}, {var.start!r})"
+               for name, var in solver.items()]
+    return "#define HM_SOLVER_SETTINGS(X) " + " ".join(entries)
+
+
 def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
                  fmi_types: tuple[str, ...], radau_c: tuple[float, ...],
                  constraints: tuple[str, ...], algebraics: tuple[str, ...]) -> str:
@@ -109,18 +117,13 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
               "#define HM_RADAU_C {" + ", ".join(repr(c) for c in radau_c) + "}",
               "#define HM_X_TYPICAL {" + (", ".join(typical) or "0.0") + "}"]
     lines += [f"#define HM_VR_P {first['parameter']}", f"#define HM_VR_SOLVER {first['solver']}",
-              f"#define HM_VR_STEP_MIN {solver['solver.step_min'].vr}",
-              f"#define HM_VR_STEP_MAX {solver['solver.step_max'].vr}",
-              f"#define HM_VR_TOL {solver['solver.tolerance'].vr}",
-              f"#define HM_VR_ERR_TOL {solver['solver.error_tolerance'].vr}",
               f"#define HM_VR_U {first['input']}",
               f"#define HM_VR_Y {first['output']}", f"#define HM_VR_X {first['state']}",
               f"#define HM_VR_DX {first['derivative']}",
               f"#define HM_VR_STATS {first['statistic']}", f"#define HM_VR_END {first['end']}",
-              f"#define HM_STEP_MIN_START {solver['solver.step_min'].start!r}",
-              f"#define HM_STEP_MAX_START {solver['solver.step_max'].start!r}",
-              f"#define HM_TOL_START {solver['solver.tolerance'].start!r}",
-              f"#define HM_ERR_TOL_START {solver['solver.error_tolerance'].start!r}",
+              solver_settings_macro(solver),
+              f"#define HM_VR_BOUND_LOW {solver[STEP_BOUNDS[0]].vr}",
+              f"#define HM_VR_BOUND_HIGH {solver[STEP_BOUNDS[1]].vr}",
               c_array("double", "HM_P_START", [_c_double(v.start) for v in params]),
               c_array("double", "HM_P_MAX", [_c_double(v.maximum) for v in params]),
               c_array("double", "HM_P_MIN", [_c_double(v.minimum) for v in params]),

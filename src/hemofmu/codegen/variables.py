@@ -9,19 +9,42 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from hemofmu.model.dae import Dae
 
-SOLVER_SETTINGS = (
+
+class SolverSetting(NamedTuple):
+    """A kernel solver setting: FMI name, unit, start value, description."""
+
+    name: str
+    unit: str
+    start: float
+    description: str
+
+    @property
+    def field(self) -> str:
+        """The hm_data field that holds it in the C runtime (hm_runtime.h)."""
+        return self.name.removeprefix("solver.")
+
+
+# hm_model.h's HM_SOLVER_SETTINGS renders them for the runtime: hm_data's fields, their start
+# values and value references (hm_fmi2.c's settable) all follow this table.
+SOLVER_SETTINGS = tuple(SolverSetting(*fields) for fields in (
     ("solver.step_min", "s", 2e-3, "smallest Radau IIA step the error control takes "
      "(= solver.step_max, the default: fixed steps, no error estimate)"),
     ("solver.step_max", "s", 2e-3, "largest Radau IIA step (steps also end on its multiples)"),
     ("solver.tolerance", "1", 1e-6, "Newton tolerance (relative and absolute)"),
     ("solver.error_tolerance", "1", 1e-3, "local error tolerance of the step-size control "
      "(relative; absolute times each state's typical magnitude: 100 ml/s for flows, else 1)"),
-)
+))
+SETTINGS = {setting.name: setting for setting in SOLVER_SETTINGS}
+# (lower, upper): the lower step bound must not exceed the upper. Checked by fmi2SetReal
+# (hm_fmi2.c, through HM_VR_BOUND_LOW/HIGH in hm_model.h) and, before a run, on `--set`.
+STEP_BOUNDS = ("solver.step_min", "solver.step_max")
+DEFAULT_STEP = SETTINGS["solver.step_max"].start  # s, the DefaultExperiment's stepSize
 SOLVER_STATISTICS = (
     ("solver.steps", "accepted Radau IIA steps since initialization"),
     ("solver.newton_iterations", "Newton iterations since initialization"),
@@ -32,6 +55,13 @@ SOLVER_STATISTICS = (
     ("solver.residual_evaluations", "stage and algebraic residual evaluations since "
      "initialization"),
 )
+
+
+def step_bounds_error(values: dict[str, float]) -> str | None:
+    """Why solver settings `values` (by FMI name, start values for those not given) break
+    STEP_BOUNDS, or None if they do not."""
+    low, high = (values.get(name, SETTINGS[name].start) for name in STEP_BOUNDS)
+    return f"{low} s is above {STEP_BOUNDS[1]} {high} s" if low > high else None
 
 
 @dataclass(frozen=True)

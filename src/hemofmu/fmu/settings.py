@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import re
 
-from hemofmu.codegen.variables import SOLVER_SETTINGS
+from hemofmu.codegen.variables import SOLVER_SETTINGS, STEP_BOUNDS, step_bounds_error
 from hemofmu.errors import InputError
 from hemofmu.model.dae import Dae
 from hemofmu.model.parameters import normalise_unit
@@ -19,7 +19,6 @@ ORIGIN = "--set"
 ASSIGNMENT = re.compile(r"^\s*([^=\s]+)\s*=\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
                         r"\s*\[?([^\]]*)\]?\s*$")
 SOLVER_UNITS = {name: unit for name, unit, _, _ in SOLVER_SETTINGS}
-STEP_BOUNDS = ("solver.step_min", "solver.step_max")
 
 
 def resolve_parameter(dae: Dae, name: str) -> str:
@@ -62,10 +61,7 @@ def parse_settings(items: list[str], dae: Dae) -> tuple[dict[str, float], dict[s
 
 
 def check_step_bounds(solver: dict[str, float]) -> None:
-    """solver.step_min must not exceed solver.step_max (defaults filled in)."""
-    if not all(name in SOLVER_UNITS for name in STEP_BOUNDS):
-        return
-    defaults = {name: start for name, _, start, _ in SOLVER_SETTINGS}
-    low, high = (solver.get(name, defaults[name]) for name in STEP_BOUNDS)
-    if low > high:
-        raise InputError(ORIGIN, STEP_BOUNDS[0], f"{low} s is above solver.step_max {high} s")
+    """The step bounds as the FMU checks them (codegen/variables.py STEP_BOUNDS)."""
+    problem = step_bounds_error(solver)
+    if problem:
+        raise InputError(ORIGIN, STEP_BOUNDS[0], problem)

@@ -63,10 +63,9 @@ static void set_defaults(hm_instance *inst) {
     memset(&inst->d, 0, sizeof inst->d);
     memcpy(inst->d.p, HM_P_START, sizeof(double) * HM_NP);
     if (HM_NU) memcpy(inst->d.u, HM_U_START, sizeof(double) * HM_NU);
-    inst->d.step_min = HM_STEP_MIN_START;
-    inst->d.step_max = HM_STEP_MAX_START;
-    inst->d.tolerance = HM_TOL_START;
-    inst->d.error_tolerance = HM_ERR_TOL_START;
+#define HM_SET_DEFAULT(field, vr, start) inst->d.field = start;
+    HM_SOLVER_SETTINGS(HM_SET_DEFAULT)
+#undef HM_SET_DEFAULT
     inst->d.dirty = 1;
 }
 
@@ -176,10 +175,9 @@ int ensure_current(hm_instance *inst) {
 /* where a settable variable (parameter, solver setting, input: r < HM_VR_Y) is held */
 static double *settable(hm_data *d, fmi2ValueReference r) {
     if (r < HM_VR_SOLVER) return &d->p[r - HM_VR_P];
-    if (r == HM_VR_STEP_MIN) return &d->step_min;
-    if (r == HM_VR_STEP_MAX) return &d->step_max;
-    if (r == HM_VR_TOL) return &d->tolerance;
-    if (r == HM_VR_ERR_TOL) return &d->error_tolerance;
+#define HM_SETTING_SLOT(field, vr, start) if (r == vr) return &d->field;
+    HM_SOLVER_SETTINGS(HM_SETTING_SLOT)
+#undef HM_SETTING_SLOT
     return &d->u[r - HM_VR_U];
 }
 
@@ -256,7 +254,9 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     hm_instance *inst = c;
     if (!allowed(inst, "fmi2SetReal", S_INSTANTIATED | S_INIT | S_RUNNING)) return fmi2Error;
     double trial[HM_ARR(HM_NP)], g[HM_ARR(HM_NCONSTRAINT)];
-    double step_min = inst->d.step_min, step_max = inst->d.step_max;
+    /* the step bounds (codegen/variables.py STEP_BOUNDS) as they would be after the call */
+    double low = *settable(&inst->d, HM_VR_BOUND_LOW);
+    double high = *settable(&inst->d, HM_VR_BOUND_HIGH);
     memcpy(trial, inst->d.p, sizeof trial);
     for (size_t i = 0; i < n; i++) {
         if (check_value(inst, vr[i], value[i]) != HM_OK) {
@@ -264,16 +264,16 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
             return fmi2Error;  /* nothing was changed */
         }
         if (vr[i] < HM_VR_SOLVER) trial[vr[i] - HM_VR_P] = value[i];
-        else if (vr[i] == HM_VR_STEP_MIN) step_min = value[i];
-        else if (vr[i] == HM_VR_STEP_MAX) step_max = value[i];
+        else if (vr[i] == HM_VR_BOUND_LOW) low = value[i];
+        else if (vr[i] == HM_VR_BOUND_HIGH) high = value[i];
     }
-    if (step_min > step_max) {
+    if (low > high) {
         logmsg(inst, fmi2Error, "logStatusError", "fmi2SetReal: %s = %g exceeds %s = %g",
-               HM_VR_NAMES[HM_VR_STEP_MIN], step_min, HM_VR_NAMES[HM_VR_STEP_MAX], step_max);
+               HM_VR_NAMES[HM_VR_BOUND_LOW], low, HM_VR_NAMES[HM_VR_BOUND_HIGH], high);
         return fmi2Error;  /* nothing was changed */
     }
-    inst->arg[0] = trial;
-    inst->res[0] = g;
+    inst->arg[HM_ARG_CONSTRAINT_P] = trial;
+    inst->res[HM_RES_CONSTRAINT_G] = g;
     hm_constraint(inst->arg, inst->res, inst->iw, inst->w, 0);
     for (int k = 0; k < HM_NCONSTRAINT; k++)
         if (!(g[k] > 0.0)) {

@@ -1,8 +1,9 @@
 /* hemofmu runtime: the model-independent part of every generated FMU.
  *
  * The generated files describe the model: hm_model.h (sizes, value references, parameter
- * metadata, GUID), hm_kernel.c/.h and hm_kernel_sens.c/.h (CasADi functions), hm_stage_lu.c/.h
- * (the stage Jacobian's LU); this runtime is never edited per model. All numerical state of an instance lives in hm_data, so FMU state save/restore
+ * metadata, solver settings, GUID), hm_kernel.c/.h and hm_kernel_sens.c/.h (CasADi functions),
+ * hm_kernel_slots.h (their argument and result slots by name), hm_stage_lu.c/.h (the stage
+ * Jacobian's LU); this runtime is never edited per model. All numerical state of an instance lives in hm_data, so FMU state save/restore
  * and serialisation are plain copies and reproduce a continuation bit for bit.
  */
 #ifndef HM_RUNTIME_H
@@ -12,6 +13,7 @@
 #include "hm_model.h"
 #include "hm_kernel.h"
 #include "hm_kernel_sens.h"
+#include "hm_kernel_slots.h"
 
 #define HM_NW (HM_NSTAGE * (HM_NX + HM_NZ))
 #define HM_NS_ROWS (HM_NY + HM_NX)
@@ -28,10 +30,11 @@ typedef struct {
     double p[HM_ARR(HM_NP)];
     double m[HM_ARR(HM_NM)];
     double latch[HM_ARR(HM_ND)];  /* latches: discrete values set at events, read by outputs */
-    double step_min;      /* smallest error-controlled step (s) */
-    double step_max;      /* largest step (s): steps also end on its multiples */
-    double tolerance;     /* Newton tolerance, relative and absolute */
-    double error_tolerance;  /* local error tolerance of the step-size control, rel. and abs. */
+    /* the solver settings (step_min, step_max, tolerance, error_tolerance: their meaning is
+     * in codegen/variables.py SOLVER_SETTINGS) */
+#define HM_DECLARE_SETTING(field, vr, start) double field;
+    HM_SOLVER_SETTINGS(HM_DECLARE_SETTING)
+#undef HM_DECLARE_SETTING
     double h_next;        /* the step the controller proposes next (s) */
     double last_good_t;   /* fmi2LastSuccessfulTime */
     int dirty;            /* parameters/inputs/states changed: re-solve z and the modes */

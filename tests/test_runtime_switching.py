@@ -1,0 +1,133 @@
+"""The switching rule is the same in the C runtime (hm_modes.c hm_consistent_modes) and the
+reference solver (solve/reference.py ReferenceSolver.consistent_modes), on every guard
+pattern of a model with two modes.
+
+Both are run, unchanged, on a table-driven model: the guards are a table of values by mode
+pattern, so that each toggle sees new guards, as a valve's flow does after it opens. The C
+file is compiled against the headers generated for a real model, with the mode count set to
+two, no algebraics and no latches, and a table lookup in place of the generated hm_guard.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import itertools
+import subprocess
+import types
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from hemofmu.codegen.build import CFLAGS, write_sources
+from hemofmu.fmu.kernel import scenario_spec
+from hemofmu.model import load_model
+from hemofmu.model.scenarios import UNITS
+from hemofmu.solve.reference import ReferenceSolver, SimulationError
+
+MODES = 2
+PATTERNS = 2 ** MODES  # mode vectors; pattern k has m_i = bit i of k
+
+HARNESS = r"""
+#include <string.h>
+#include "hm_solver_internal.h"
+
+static const double *table;  /* the guards of mode pattern k: table[k * HM_NM + i] */
+
+int hm_guard(const double **arg, double **res, long long int *iw, double *w, int mem) {
+    int pattern = 0;
+    for (int i = 0; i < HM_NM; i++) pattern |= (arg[HM_ARG_GUARD_M][i] != 0.0) << i;
+    for (int i = 0; i < HM_NM; i++) res[HM_RES_GUARD_G][i] = table[pattern * HM_NM + i];
+    return 0;
+}
+
+int hm_latch(const double **arg, double **res, long long int *iw, double *w, int mem) {
+    return 0;
+}
+
+int hm_solve_z(hm_instance *inst) { return HM_OK; }
+
+/* hm_consistent_modes from modes m (overwritten with the result) on the guard table */
+__attribute__((visibility("default"))) int consistent(const double *guards, double *m) {
+    static hm_instance inst;
+    memset(&inst, 0, sizeof inst);
+    table = guards;
+    memcpy(inst.d.m, m, sizeof inst.d.m);
+    int status = hm_consistent_modes(&inst);
+    memcpy(m, inst.d.m, sizeof inst.d.m);
+    return status;
+}
+"""
+
+SIZES = f"""#include "hm_model_generated.h"
+#undef HM_NM
+#define HM_NM {MODES}
+#undef HM_NZ
+#define HM_NZ 0
+#undef HM_ND
+#define HM_ND 0
+"""
+
+
+@pytest.fixture(scope="module")
+def runtime_rule(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+    """hm_modes.c compiled with the harness: consistent(guards, m) -> HM_OK or HM_FAIL."""
+    folder = tmp_path_factory.mktemp("switching")
+    write_sources(scenario_spec(load_model("coronary", folder=UNITS)), folder)
+    (folder / "hm_model.h").rename(folder / "hm_model_generated.h")
+    (folder / "hm_model.h").write_text(SIZES)
+    (folder / "harness.c").write_text(HARNESS)
+    library = folder / "switching.so"
+    subprocess.run(["gcc", *CFLAGS, "-shared", f"-I{folder}", str(folder / "harness.c"),
+                    str(folder / "hm_modes.c"), "-o", str(library)], check=True)
+    rule = ctypes.CDLL(str(library))
+    rule.consistent.argtypes = [np.ctypeslib.ndpointer(np.float64, flags="C"),
+                                np.ctypeslib.ndpointer(np.float64, flags="C")]
+    return rule
+
+
+def reference_rule(table: np.ndarray) -> ReferenceSolver:
+    """A ReferenceSolver whose only parts are no algebraics and the guard table."""
+    solver = object.__new__(ReferenceSolver)
+    solver.dae = types.SimpleNamespace(z=ca.SX.sym("z", 0))
+    solver.guard_map = lambda t, x, z, u, p, m: table[int(m @ (2 ** np.arange(MODES)))]
+    return solver
+
+
+def both_rules(rule: ctypes.CDLL, table: np.ndarray, start: np.ndarray) -> tuple:
+    """(C modes or None if it failed, reference modes or None if it failed)."""
+    m_c = start.copy()
+    c = m_c if rule.consistent(np.ascontiguousarray(table.ravel()), m_c) == 0 else None
+    empty = np.zeros(0)
+    try:
+        python, _ = reference_rule(table).consistent_modes(0.0, empty, empty, empty, empty,
+                                                           start.copy())
+    except SimulationError:
+        python = None
+    return c, python
+
+
+def agree(found: tuple) -> bool:
+    """Both failed, or both found the same modes."""
+    c, python = found
+    return (c is None and python is None) or (
+        c is not None and python is not None and np.array_equal(c, python))
+
+
+@pytest.mark.parametrize(("values", "starts"), [
+    ((-1.0, 0.0, 1.0), range(PATTERNS)),  # every sign pattern (ties, zeros) from every start
+    ((-2.0, -1.0, 1.0), [0]),             # which of two negatives toggles first
+])
+def test_c_and_reference_toggle_alike_on_every_guard_pattern(
+        runtime_rule: ctypes.CDLL, values: tuple[float, ...], starts: range) -> None:
+    vectors = list(itertools.product(values, repeat=MODES))
+    outcomes = {"fail": 0, "toggled": 0, "kept": 0}
+    for rows in itertools.product(vectors, repeat=PATTERNS):
+        table = np.array(rows)
+        for start in starts:
+            m0 = np.array([(start >> i) & 1 for i in range(MODES)], dtype=float)
+            found = both_rules(runtime_rule, table, m0)
+            assert agree(found), (table.tolist(), m0, found)
+            c = found[0]
+            outcomes["fail" if c is None else "kept" if np.array_equal(c, m0) else "toggled"] += 1
+    assert all(outcomes.values()), outcomes  # the patterns reach every outcome
