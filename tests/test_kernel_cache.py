@@ -3,16 +3,22 @@ parameters set at run time, and `--set NAME=VALUE[UNIT]` checked before anything
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import zipfile
 from pathlib import Path
 
+import fmpy
+import numpy as np
 import pytest
 
 from hemofmu.cli import main
-from hemofmu.codegen.cache import cache_folder, cached_kernels, clear_cache, model_key
+from hemofmu.codegen.build import RUNTIME, FmuSpec
+from hemofmu.codegen.cache import cache_folder, cached_fmu, cached_kernels, clear_cache, kernel_key
 from hemofmu.fmu.kernel import kernel_of
 from hemofmu.fmu.settings import parse_settings
 from hemofmu.model import load_model
+from hemofmu.model.dae import Dae
 from hemofmu.model.scenarios import UNITS
 
 
@@ -22,11 +28,41 @@ def private_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return tmp_path / "cache"
 
 
+def spec_of(dae: Dae, values: np.ndarray) -> FmuSpec:
+    """A co-simulation kernel spec named k."""
+    return FmuSpec(dae, values, "k", "kernel k", ("cs",))
+
+
 def test_the_key_follows_the_equations_not_the_values() -> None:
     lvad, start, normal = (load_model(n) for n in ("lvad", "lvad_start", "normal"))
     assert not (lvad.parameters == start.parameters).all()
-    assert model_key(lvad.dae, "k", ("cs",)) == model_key(start.dae, "k", ("cs",))
-    assert model_key(lvad.dae, "k", ("cs",)) != model_key(normal.dae, "k", ("cs",))
+    assert kernel_key(spec_of(lvad.dae, lvad.parameters)) == \
+        kernel_key(spec_of(start.dae, start.parameters))
+    assert kernel_key(spec_of(lvad.dae, lvad.parameters)) != \
+        kernel_key(spec_of(normal.dae, normal.parameters))
+
+
+def described(dae: Dae, text: str) -> Dae:
+    """`dae` with its first described variable's description replaced by `text`."""
+    name = next(iter(dae.descriptions))
+    return dataclasses.replace(dae, descriptions=dae.descriptions | {name: text})
+
+
+def test_a_changed_description_builds_a_new_kernel_whose_guid_is_its_key(
+        private_cache: Path) -> None:
+    unit = load_model("coronary", folder=UNITS)
+    first = cached_fmu(spec_of(unit.dae, unit.parameters))
+    renamed = spec_of(described(unit.dae, "an edited description"), unit.parameters)
+    second = cached_fmu(renamed)
+    assert second != first and cached_kernels() == sorted([first, second])
+    with zipfile.ZipFile(second) as fmu:
+        xml = fmu.read("modelDescription.xml").decode()
+        sources = {Path(n).name for n in fmu.namelist() if n.startswith("sources/")}
+    assert 'description="an edited description"' in xml
+    key = kernel_key(renamed)
+    guid = fmpy.read_model_description(str(second)).guid
+    assert guid.strip("{}").replace("-", "")[:20] == key and second.stem.endswith(key)
+    assert {p.name for p in RUNTIME.iterdir()} <= sources
 
 
 def test_a_kernel_is_built_once_and_cleared(private_cache: Path) -> None:
