@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import sys
 from pathlib import Path
 
 from fmpy.fmi1 import FMICallException
 
+from hemofmu import progress
 from hemofmu.codegen.build import BuildError
 from hemofmu.errors import InputError
 from hemofmu.model.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
@@ -159,6 +161,8 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     from hemofmu.studies.sensitivity import sensitivity_study
     from hemofmu.studies.sensitivity_output import plot_heat_map, plot_tornado, write_csv
 
+    progress.stage(f"sensitivity {args.scenario}: Newton shooting to periodic steady state and "
+                   "forward sensitivities (reference solver)")
     study = sensitivity_study(load_model(args.scenario), args.parameters, args.indices)
     out = Path(args.out)
     write_outputs(out, {"sensitivity.json": json_writer(study.to_json()),
@@ -181,7 +185,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     model = load_model(args.scenario)
     path = Path(args.targets)
-    fit = calibrate(model, load_targets(path, model.dae), path)
+    progress.stage(f"calibrate {args.scenario}: sensitivities of the candidates at periodic "
+                   "steady state, then Levenberg-Marquardt steps")
+    fit = calibrate(model, load_targets(path, model.dae), path, lambda k, chi2, _: progress.stage(
+        f"calibrate {args.scenario}: step {k} accepted, chi2 {chi2:.4g}"))
     out = Path(args.out)
     write_outputs(out, {"calibration.json": json_writer(fit.to_json()),
                         "calibrated.toml": lambda p: p.write_text(scenario_text(fit, path))})
@@ -313,12 +320,18 @@ def parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="out")
     demo.set_defaults(func=cmd_demo)
     add_study_commands(sub)
+    for command in sub.choices.values():
+        command.add_argument("--quiet", action="store_true",
+                             help="no progress on stderr (stage lines, bars)")
     return top
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: exit code 0 on success, 2 on bad input (one message, nothing written)."""
+    """Entry point: exit code 0 on success, 2 on bad input (one message, nothing written),
+    130 when interrupted (one line: what was kept, how to resume)."""
+    argv = sys.argv[1:] if argv is None else argv
     args = parser().parse_args(argv)
+    progress.configure(quiet=args.quiet)
     duration = getattr(args, "duration", None)
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         print("hemofmu: error: --duration: must be a positive number of seconds", file=sys.stderr)
@@ -331,6 +344,13 @@ def main(argv: list[str] | None = None) -> int:
     except (SimulationError, FMICallException, BuildError) as exc:
         print(f"hemofmu: failed: {exc}", file=sys.stderr)
         return 1
+    except progress.Interrupted as exc:
+        print(f"hemofmu: interrupted: {exc}; to resume, run the same command again: "
+              f"hemofmu {shlex.join(argv)}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("hemofmu: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

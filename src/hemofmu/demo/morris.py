@@ -21,7 +21,7 @@ def morris_demo(out: Path) -> dict:
     ranges = relative_ranges(model, "demo", default_names(model)[:DEMO_PARAMETER_COUNT],
                              DEFAULT_RELATIVE, "linear")
     study = Study("normal", "morris", 2, tuple(ranges), (DEMO_INDEX,), seed=1)
-    return run_gsa(study, out, chunk_size=4, show_progress=False)
+    return run_gsa(study, out, chunk_size=4)
 
 
 def morris_markdown(report: dict, figure: str) -> str:

@@ -27,6 +27,7 @@ from hemofmu.fmu.pump_controller import ControllerSettings, DriverSetting, PumpC
 from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.output.plots import finish
+from hemofmu.progress import bar
 
 SCENARIO = "lvad"
 FAILING = DriverSetting(bpm=95.0, sys=0.55, p_min=-40.0)
@@ -73,7 +74,8 @@ def best_fixed(fmu: Path, values: dict[str, float],
     the systole fractions of SWEEP_SYS, each at its highest full rate."""
     trials = FixedSettingTrials(fmu, SWEEP_WARMUP, steps, values)
     try:
-        points = [highest_full_rate(trials, sys) for sys in SWEEP_SYS]
+        points = [highest_full_rate(trials, sys) for sys in bar(SWEEP_SYS, desc="sweep",
+                                                                 unit="systole fraction")]
     finally:
         trials.close()
     return max((p for p in points if p.full_every_beat), key=lambda p: p.pump_output)

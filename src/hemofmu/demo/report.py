@@ -12,6 +12,7 @@ from hemofmu.model import load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.files import write_outputs
 from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_panels, plot_pv_loops
+from hemofmu.progress import bar, stages
 from hemofmu.run.scenario import Run, run_scenario
 from hemofmu.run.writing import write_run
 from hemofmu.solve.catalogue import index_record
@@ -65,16 +66,26 @@ def fig5_markdown(table: dict[str, list[dict[str, float]]]) -> str:
 
 def build_report(out: Path) -> Path:
     """Simulate every scenario into out/SCENARIO/ and write out/report.md with figures."""
-    runs = {name: run_scenario(name) for name in scenario_names()}
+    step = stages("demo", 8)
+    step("every scenario to periodic steady state (compiled kernels)")
+    runs = {name: run_scenario(name) for name in bar(scenario_names(), desc="scenarios",
+                                                     unit="scenario")}
     for name, run in runs.items():
         write_run(out / name, run)
     fig2 = {name: runs[name].result for name in FIG2_SCENARIOS if name in runs}
+    step("Fig. 5: the coronary unit FMU driven through the perfusion levels")
     fig5_table = fig5(runs["normal"].result, out)
+    step("method 1 fitted to method 2 (IPOPT)")
     fit = fit_and_validate()
+    step("pump controller in the loop, and the sweeps of fixed settings")
     control = pump_control_study()
+    step("POLVAD identification (fuzzy ARX, the stored structure)")
     identification = identification_section(out)
+    step("Morris screening of normal on a Dask LocalCluster")
     morris = morris_demo(out / "gsa_morris")
+    step("sensitivities of normal (Newton shooting, forward sensitivities)")
     sensitivity = sensitivity_study(load_model("normal"))
+    step("figures and report.md")
     text = "\n".join([
         "# hemofmu demo report", "",
         "Every scenario simulated with the compiled kernel of its netlist (the FMU's Radau "

@@ -5,11 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from tqdm import tqdm
-
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.fmu.run_fmu import run_fmu
 from hemofmu.model import Model, load_model
+from hemofmu.progress import bar as progress_bar
 from hemofmu.run.method import RunMethod
 from hemofmu.run.settings import parse_settings
 from hemofmu.solve.experiment import Experiment
@@ -55,8 +54,8 @@ def run_model(model: Model, method: RunMethod, duration: float | None = None,
         return Run(model, result, {**summarize(result, model.dae.index_groups), **facts})
     total = duration if duration is not None else model.scenario.duration
     experiment = Experiment(duration=total, until_periodic=duration is None)
-    with tqdm(total=round(total, 1), unit="s", desc=model.scenario.name, leave=False,
-              disable=None if show_progress else True) as bar:
+    with progress_bar(total=round(total, 1), unit="s", desc=model.scenario.name,
+                      enabled=show_progress) as bar:
         def progress(t: float) -> None:
             bar.update(round(t, 1) - bar.n)
 

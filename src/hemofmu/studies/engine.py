@@ -25,13 +25,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from distributed import Client, LocalCluster, as_completed
-from tqdm import tqdm
 
 from hemofmu.errors import InputError
 from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import Model, load_model
+from hemofmu.progress import Interrupted, bar, stage
 from hemofmu.studies.sample_run import run_sample
 
 CHUNKS = "chunks"
@@ -124,33 +124,47 @@ def chunk_path(folder: Path, index: int) -> Path:
     return folder / f"chunk_{index:05d}.csv"
 
 
+def write_chunk(folder: Path, index: int, records: list[dict]) -> None:
+    """Chunk `index` written whole (through a .part file, so a kept chunk is never partial)."""
+    path = chunk_path(folder, index)
+    pd.DataFrame(records).to_csv(path.with_suffix(".part"), index=False, float_format="%.17g")
+    path.with_suffix(".part").rename(path)
+
+
 def run_design(job: Job, design: np.ndarray, out: Path, scheduler: str | None = None,
                workers: int | None = None, chunk_size: int = 10,
                show_progress: bool = True) -> pd.DataFrame:
     """Every row of `design` (values of `job.names`, their units) run to periodic steady state;
-    the table of samples, statuses, messages and indices, sorted by sample number."""
+    the table of samples, statuses, messages and indices, sorted by sample number.
+    Ctrl-C raises Interrupted, saying how many chunks are kept for a rerun to resume from."""
     fmu = kernel_fmu(load_model(job.scenario, Path(job.root) if job.root else None))
     folder = prepared_folder(out, job.names, design, fmu.name)
     starts = range(0, len(design), chunk_size)
     pending = [k for k, _ in enumerate(starts) if not chunk_path(folder, k).exists()]
-    if pending:
-        with dask_client(scheduler, workers) as client:
-            shared = client.scatter(fmu.read_bytes(), broadcast=True)
-            futures = {client.submit(evaluate_chunk, job, shared, starts[k],
-                                     design[starts[k]:starts[k] + chunk_size].tolist(),
-                                     pure=False): k for k in pending}
-            with tqdm(total=sum(min(chunk_size, len(design) - starts[k]) for k in pending),
-                      unit="sample", desc=job.scenario, disable=None if show_progress else True,
-                      leave=False) as bar:
-                for future in as_completed(futures):
-                    records = future.result()
-                    path = chunk_path(folder, futures[future])
-                    pd.DataFrame(records).to_csv(path.with_suffix(".part"), index=False,
-                                                 float_format="%.17g")
-                    path.with_suffix(".part").rename(path)
-                    bar.update(len(records))
+    if len(pending) < len(starts):
+        stage(f"{job.scenario}: reused {len(starts) - len(pending)} of {len(starts)} chunks "
+              f"from {folder}; {len(pending)} to run")
+    try:
+        if pending:
+            stage(f"{job.scenario}: {len(pending)} chunks of up to {chunk_size} samples on "
+                  f"{scheduler or 'a LocalCluster'}")
+            with dask_client(scheduler, workers) as client:
+                shared = client.scatter(fmu.read_bytes(), broadcast=True)
+                futures = {client.submit(evaluate_chunk, job, shared, starts[k],
+                                         design[starts[k]:starts[k] + chunk_size].tolist(),
+                                         pure=False): k for k in pending}
+                with bar(total=sum(min(chunk_size, len(design) - starts[k]) for k in pending),
+                         desc=job.scenario, unit="sample", enabled=show_progress) as progress:
+                    for future in as_completed(futures):
+                        records = future.result()
+                        write_chunk(folder, futures[future], records)
+                        progress.update(len(records))
+    except KeyboardInterrupt:
+        kept = sum(chunk_path(folder, k).exists() for k, _ in enumerate(starts))
+        raise Interrupted(f"{kept} of {len(starts)} chunks kept in {folder}") from None
     frames = [pd.read_csv(chunk_path(folder, k), dtype={"message": str, "status": str})
               for k, _ in enumerate(starts)]
     table = pd.concat(frames, ignore_index=True).sort_values("sample").reset_index(drop=True)
     table["message"] = table["message"].fillna("")
     return table
+

@@ -145,7 +145,8 @@ def fit(beat: Beat) -> tuple[dict[str, float], dict[str, float]]:
     periodic = x[free] - start
     nlp = {"x": ca.vertcat(theta, start), "f": objective, "g": periodic}
     solver = ca.nlpsol("fit", "ipopt", nlp, {
-        "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-6,
+        "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",  # no licence banner
+        "ipopt.tol": 1e-6,
         "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": 200})
     guess = list(INITIAL_GUESS)
     lower = [b[0] for b in BOUNDS] + [-np.inf] * len(free)

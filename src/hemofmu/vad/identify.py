@@ -43,6 +43,7 @@ from hemofmu.components.fuzzy_arx import (
     regressor,
     step_function,
 )
+from hemofmu.progress import bar, stage
 from hemofmu.vad.measurements import Series
 from hemofmu.vad.metrics import fit_percent
 
@@ -267,15 +268,19 @@ def coordinate_search(start: Setup, score: Callable[[Setup], float]) -> Setup:
 def search_structure(training: list[Series], method: str = "global"
                      ) -> tuple[Setup, list[dict]]:
     """The search of the module docstring; (best setup, every trial)."""
+    stage(f"identify: coordinate search of the ARX structure from {len(FACTORS)} sample "
+          "times (each candidate estimated and scored by free run)")
     sets = fuzzy_sets(training)
     scores: dict[Setup, float] = {}
     def score(s: Setup) -> float:
         if s not in scores:
             scores[s] = setup_score(s, training, sets, method)
+            counted.update()
         return scores[s]
 
-    best = max((coordinate_search(Setup(START, factor, 0.0), score) for factor in FACTORS),
-               key=score)
+    with bar(desc="structures", unit="candidate") as counted:
+        best = max((coordinate_search(Setup(START, factor, 0.0), score) for factor in FACTORS),
+                   key=score)
     trials = [{"factor": s.factor, "na": s.structure.na, "nb": s.structure.nb,
                "delays": dict(zip(INPUTS, s.structure.delays, strict=True)),
                "ridge": s.ridge, "fit_percent": v} for s, v in scores.items()]
@@ -285,6 +290,7 @@ def search_structure(training: list[Series], method: str = "global"
 @threadpool_limits.wrap(limits=1)
 def identify(training: list[Series], setup: Setup) -> dict[str, ArxModel]:
     """The three estimates (METHODS) of a setup on the whole training series."""
+    stage(f"identify: the {len(METHODS)} estimates of the chosen structure")
     sets = fuzzy_sets(training)
     parts = [(decimated(s, setup.factor), slice(None)) for s in training]
     return {method: estimate(parts, setup.structure, sets, method, setup.ridge, setup.factor)
