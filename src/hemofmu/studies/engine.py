@@ -163,9 +163,9 @@ def run_design(job: Job, design: np.ndarray, out: Path, scheduler: str | None = 
               f"from {folder}; {len(pending)} to run")
     try:
         if pending:
-            stage(f"{job.scenario}: {len(pending)} chunks of up to {chunk_size} samples on "
-                  f"{scheduler or 'a LocalCluster'}")
             with dask_client(scheduler, workers) as client:
+                stage(f"{job.scenario}: {len(pending)} chunks of up to {chunk_size} samples on "
+                      f"{scheduler or 'a LocalCluster'}")
                 shared = client.scatter(fmu.read_bytes(), broadcast=True)
                 futures = {client.submit(evaluate_chunk, job, shared, starts[k],
                                          design[starts[k]:starts[k] + chunk_size].tolist(),

@@ -46,6 +46,10 @@ SAMPLE = 1e-3  # s
 OPEN_FLOW = 1e-3  # ml/s: a valve whose |flow| exceeds this is open
 MODE_NAMES = ("VAD.driver.systole", "VAD.inflow.open", "VAD.outflow.open")
 PARTIAL_FILL = {"BPM": 95.0, "SYS": 0.55}  # driver settings at which method 2 does not fill
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False,
+                 "ipopt.sb": "yes",  # no licence banner on the user's terminal
+                 "ipopt.tol": 1e-6, "ipopt.hessian_approximation": "limited-memory",
+                 "ipopt.max_iter": 200}
 
 
 @dataclass(frozen=True)
@@ -144,10 +148,7 @@ def fit(beat: Beat) -> tuple[dict[str, float], dict[str, float]]:
     objective = ca.sumsqr(residual) / residual.numel()
     periodic = x[free] - start
     nlp = {"x": ca.vertcat(theta, start), "f": objective, "g": periodic}
-    solver = ca.nlpsol("fit", "ipopt", nlp, {
-        "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",  # no licence banner
-        "ipopt.tol": 1e-6,
-        "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": 200})
+    solver = ca.nlpsol("fit", "ipopt", nlp, IPOPT_OPTIONS)
     guess = list(INITIAL_GUESS)
     lower = [b[0] for b in BOUNDS] + [-np.inf] * len(free)
     upper = [b[1] for b in BOUNDS] + [np.inf] * len(free)
