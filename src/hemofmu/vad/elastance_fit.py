@@ -34,6 +34,7 @@ from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.model.dae import Dae
 from hemofmu.model.scenarios import UNITS
+from hemofmu.progress import stage
 from hemofmu.solve.periodic import whole_beat_starts
 
 MOCK_LOOP = {"P_in": 15.0, "P_out": 80.0}  # mmHg: left atrium and aorta of the mock loop
@@ -177,10 +178,13 @@ def fit_and_validate() -> dict:
     """The whole identification: target, fit, validation with real switching at the fitted
     operating point and at PARTIAL_FILL."""
     with tempfile.TemporaryDirectory(prefix="hemofmu-fit-") as scratch:
+        stage("fit-vad: the unit FMUs of methods 1 and 2, one beat of method 2")
         method2 = unit_fmu("polvad", Path(scratch))
         method1 = unit_fmu("polvad_elastance", Path(scratch))
         target = last_beat(method2, {}, SETTLE)
+        stage("fit-vad: IPOPT fit of method 1 to that beat, valve timing held")
         values, report = fit(target)
+        stage("fit-vad: validation runs with the valves switching on their own")
         check = last_beat(method1, values, SETTLE)
         before = last_beat(method1, dict(zip(FITTED, INITIAL_GUESS, strict=True)), SETTLE)
         partial = compare(last_beat(method2, PARTIAL_FILL, SETTLE),
