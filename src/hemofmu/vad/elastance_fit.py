@@ -34,6 +34,7 @@ from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.model.dae import Dae
 from hemofmu.model.scenarios import UNITS
+from hemofmu.progress import stage
 from hemofmu.solve.periodic import whole_beat_starts
 
 MOCK_LOOP = {"P_in": 15.0, "P_out": 80.0}  # mmHg: left atrium and aorta of the mock loop
@@ -46,6 +47,10 @@ SAMPLE = 1e-3  # s
 OPEN_FLOW = 1e-3  # ml/s: a valve whose |flow| exceeds this is open
 MODE_NAMES = ("VAD.driver.systole", "VAD.inflow.open", "VAD.outflow.open")
 PARTIAL_FILL = {"BPM": 95.0, "SYS": 0.55}  # driver settings at which method 2 does not fill
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False,
+                 "ipopt.sb": "yes",  # no licence banner on the user's terminal
+                 "ipopt.tol": 1e-6, "ipopt.hessian_approximation": "limited-memory",
+                 "ipopt.max_iter": 200}
 
 
 @dataclass(frozen=True)
@@ -144,9 +149,7 @@ def fit(beat: Beat) -> tuple[dict[str, float], dict[str, float]]:
     objective = ca.sumsqr(residual) / residual.numel()
     periodic = x[free] - start
     nlp = {"x": ca.vertcat(theta, start), "f": objective, "g": periodic}
-    solver = ca.nlpsol("fit", "ipopt", nlp, {
-        "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-6,
-        "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": 200})
+    solver = ca.nlpsol("fit", "ipopt", nlp, IPOPT_OPTIONS)
     guess = list(INITIAL_GUESS)
     lower = [b[0] for b in BOUNDS] + [-np.inf] * len(free)
     upper = [b[1] for b in BOUNDS] + [np.inf] * len(free)
@@ -175,10 +178,13 @@ def fit_and_validate() -> dict:
     """The whole identification: target, fit, validation with real switching at the fitted
     operating point and at PARTIAL_FILL."""
     with tempfile.TemporaryDirectory(prefix="hemofmu-fit-") as scratch:
+        stage("fit-vad: the unit FMUs of methods 1 and 2, one beat of method 2")
         method2 = unit_fmu("polvad", Path(scratch))
         method1 = unit_fmu("polvad_elastance", Path(scratch))
         target = last_beat(method2, {}, SETTLE)
+        stage("fit-vad: IPOPT fit of method 1 to that beat, valve timing held")
         values, report = fit(target)
+        stage("fit-vad: validation runs with the valves switching on their own")
         check = last_beat(method1, values, SETTLE)
         before = last_beat(method1, dict(zip(FITTED, INITIAL_GUESS, strict=True)), SETTLE)
         partial = compare(last_beat(method2, PARTIAL_FILL, SETTLE),
