@@ -1,6 +1,6 @@
 """Locked reference results: every index of every scenario's stored reference summary
 (tests/reference/NAME.json, written by `hemofmu lock-references` from the reference solver)
-is reproduced within its stated tolerance, and the README's table is rendered from them."""
+is reproduced within its stated tolerance, and the docs' table is rendered from them."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.locked import (
     README_BEGIN,
     README_END,
+    TABLE_PAGE,
     load_locked,
     locked_entries,
     mismatches,
@@ -58,6 +59,6 @@ def test_a_deviation_beyond_the_tolerance_is_reported() -> None:
 
 
 def test_readme_table_is_rendered_from_the_locked_files() -> None:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / TABLE_PAGE).read_text()
     block = text[text.index(README_BEGIN) + len(README_BEGIN):text.index(README_END)]
     assert block.strip() == readme_table(LOCKED).strip()

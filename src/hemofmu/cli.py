@@ -216,10 +216,11 @@ def cmd_cache(args: argparse.Namespace) -> int:
 
 
 def cmd_lock_references(args: argparse.Namespace) -> int:
-    """Re-run scenarios with the reference solver; store their summaries and the README table."""
+    """Re-run scenarios with the reference solver; store their summaries and the docs' table."""
     from hemofmu.fmu.scenario_run import run_scenario
     from hemofmu.model.scenarios import models_root
     from hemofmu.output.locked import (
+        TABLE_PAGE,
         load_locked,
         readme_table,
         replace_between_markers,
@@ -235,10 +236,9 @@ def cmd_lock_references(args: argparse.Namespace) -> int:
         path = write_locked(folder, name, run_scenario(name, solver="reference").summary,
                             "reference (CasADi IDAS, rtol 1e-9, events located)")
         print(f"wrote {path}")
-    readme = models_root().parent / "README.md"
-    readme.write_text(replace_between_markers(readme.read_text(),
-                                              readme_table(load_locked(folder))))
-    print(f"updated {readme}")
+    page = models_root().parent / TABLE_PAGE
+    page.write_text(replace_between_markers(page.read_text(), readme_table(load_locked(folder))))
+    print(f"updated {page}")
     return 0
 
 
@@ -310,7 +310,7 @@ def parser() -> argparse.ArgumentParser:
     cache.add_argument("--clear", action="store_true")
     cache.set_defaults(func=cmd_cache)
     lock = sub.add_parser("lock-references", help="store the reference solver's summaries in "
-                          "tests/reference/ and the README's table of indices")
+                          "tests/reference/ and the table of indices in docs/measured.md")
     lock.add_argument("scenarios", nargs="*", help="default: every scenario")
     lock.set_defaults(func=cmd_lock_references)
     demo = sub.add_parser("demo", help="simulate every scenario and write a report")

@@ -1,8 +1,8 @@
 """Locked reference results: per scenario, the reference solver's summary at periodic steady
-state with a stated tolerance per index, stored as JSON beside the tests; the README's table
-of measured indices is rendered from these files and nowhere else.
+state with a stated tolerance per index, stored as JSON beside the tests; the table of
+measured indices in the docs (TABLE_PAGE) is rendered from these files and nowhere else.
 
-    hemofmu lock-references          regenerate tests/reference/*.json and the README table
+    hemofmu lock-references          regenerate tests/reference/*.json and that table
 
 Tolerances: 0.5 % relative for every index, plus an absolute floor by unit for indices near
 zero (LOCK_ATOL). Run facts (beats simulated, events located, the last periodic change) are
@@ -41,6 +41,7 @@ README_ROWS = (
 )
 README_COLUMNS = ("normal", "lhf", "rhf", "cso", "lvad", "lvad_co", "lvad_counter", "lvad_apex",
                   "rvad", "bivad")
+TABLE_PAGE = "docs/measured.md"  # the page holding the table, relative to the checkout
 README_BEGIN = "<!-- locked-indices:begin (hemofmu lock-references) -->"
 README_END = "<!-- locked-indices:end -->"
 
