@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import re
 import shlex
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -94,11 +95,20 @@ def test_the_markers_are_read() -> None:
     assert marked and "registers a component" in marked[0].skip_reason
 
 
+@pytest.fixture(scope="session")
+def normal_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """`normal.fmu`, built once for the blocks that open it."""
+    path = tmp_path_factory.mktemp("fmu") / "normal.fmu"
+    assert main(["build-fmu", "normal", "--out", str(path)]) == 0
+    return path
+
+
 @pytest.mark.parametrize("block", params("python"))
-def test_python_block_runs(block: Block, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_python_block_runs(block: Block, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                           request: pytest.FixtureRequest) -> None:
     monkeypatch.chdir(tmp_path)
     if "normal.fmu" in block.text:
-        assert main(["build-fmu", "normal", "--out", "normal.fmu"]) == 0
+        shutil.copy(request.getfixturevalue("normal_fmu"), "normal.fmu")
     exec(compile(block.text, block.name, "exec"), {"__name__": "__docs__"})
 
 
