@@ -1,6 +1,8 @@
 """FMI 2.0 conformance found by abuse testing (issue 13, items 1-4): modes change only in
-event mode under model exchange, an FMU state set before initialization ends is kept, FMU
-states can be got and set before initialization (as the standard allows), a deserialized
+event mode under model exchange, the state of an initialized instance set before
+initialization ends is kept, FMU states can be got and set before initialization (as the
+standard allows: such a state starts the instance as a fresh one, with the parameters it was
+taken with, and is refused once initialization has ended), a deserialized
 state with a non-finite value is refused, and a discarded step leaves the slave in the
 step-failed state with a message that names the parameters changed before it."""
 
@@ -135,6 +137,42 @@ def test_states_can_be_got_and_set_before_initialization(normal: Unzipped) -> No
     slave.freeInstance()
 
 
+def test_a_state_got_before_initialization_starts_like_a_fresh_instance(
+        normal: Unzipped) -> None:
+    heart_rate = [normal.vr["HR"]]
+    restored, fresh = normal.slave("restored"), normal.slave("fresh")
+    state = restored.getFMUstate()
+    restored.setFMUstate(state)
+    restored.freeFMUstate(state)
+    for instance in (restored, fresh):
+        instance.setReal(heart_rate, [MARKER])
+        initialized(instance)
+    assert np.array_equal(states(normal, restored), states(normal, fresh))
+    for instance in (restored, fresh):
+        instance.terminate()
+        instance.freeInstance()
+
+
+def test_a_state_got_before_initialization_restores_its_parameters(normal: Unzipped) -> None:
+    """Set after a parameter changed, the state brings back the value it was taken with."""
+    heart_rate = [normal.vr["HR"]]
+    restored, fresh = normal.slave("restored"), normal.slave("fresh")
+    for instance in (restored, fresh):
+        instance.setReal(heart_rate, [MARKER])
+    state = restored.getFMUstate()
+    restored.setReal(heart_rate, [60.0])
+    restored.setFMUstate(state)
+    restored.freeFMUstate(state)
+    for instance in (restored, fresh):
+        initialized(instance)
+        instance.doStep(0.0, 0.5)
+    assert restored.getReal(heart_rate) == [MARKER]
+    assert np.array_equal(states(normal, restored), states(normal, fresh))
+    for instance in (restored, fresh):
+        instance.terminate()
+        instance.freeInstance()
+
+
 @pytest.mark.parametrize("corruption", ["nan", "inf"])
 def test_a_deserialized_state_with_a_non_finite_value_is_refused(normal: Unzipped,
                                                                  corruption: str) -> None:
@@ -164,6 +202,22 @@ def status_of(call: Callable[[], object]) -> int:
     except FMICallException as exc:
         return exc.status
     return 0
+
+
+def test_a_state_got_before_initialization_is_refused_after_it(normal: Unzipped,
+                                                                messages: list[str]) -> None:
+    slave = normal.slave("running", collecting_callbacks(messages))
+    early = slave.getFMUstate()
+    initialized(slave)
+    slave.doStep(0.0, 0.5)
+    before = states(normal, slave)
+    assert status_of(lambda: slave.setFMUstate(early)) == fmi2Error
+    assert "taken before initialization ended" in messages[-1]
+    assert np.array_equal(states(normal, slave), before)
+    slave.doStep(0.5, 0.5)  # the instance is unchanged and goes on
+    slave.freeFMUstate(early)
+    slave.terminate()
+    slave.freeInstance()
 
 
 def test_a_discarded_step_leaves_the_step_failed_state_and_names_the_change(

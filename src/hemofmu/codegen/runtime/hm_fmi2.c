@@ -138,7 +138,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     hm_instance *inst = c;
     if (!allowed(inst, "fmi2ExitInitializationMode", S_INIT)) return fmi2Error;
     if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
-    inst->restored = 0;
+    inst->d.initialized = 1;
     inst->d.last_good_t = inst->d.t;
     mark_good(inst);
     inst->fmi_state = inst->type == fmi2CoSimulation ? S_STEP : S_EVENT;
@@ -157,15 +157,15 @@ fmi2Status fmi2Reset(fmi2Component c) {
     if (!inst) return fmi2Error;
     set_defaults(inst);
     mark_good(inst);
-    inst->restored = 0;
     inst->fmi_state = S_INSTANTIATED;
     return fmi2OK;
 }
 
 /* ---- values ---- */
 int ensure_current(hm_instance *inst) {
-    /* initialization starts from the start values, unless an FMU state was set */
-    if (inst->fmi_state == S_INIT && !inst->restored) return hm_initialize(inst);
+    /* initialization starts from the start values, unless the state of an initialized
+     * instance was set */
+    if (inst->fmi_state == S_INIT && !inst->d.initialized) return hm_initialize(inst);
     /* model exchange in continuous time: the algebraics follow the new values, the modes
      * change only in event mode (fmi2NewDiscreteStates) */
     if (inst->fmi_state == S_CONT) return inst->d.dirty ? hm_solve_z(inst) : HM_OK;
@@ -334,8 +334,8 @@ static int all_finite(const double *v, int n) {
     return 1;
 }
 
-/* a state of this FMU (magic, size, GUID over its fixed length) with finite values and
- * modes of 0 or 1; logs why not */
+/* a state of this FMU (magic, size, GUID over its fixed length) with finite values, modes
+ * of 0 or 1 and an initialized flag of 0 or 1; logs why not */
 static int valid_state(hm_instance *inst, const char *fn, const hm_saved *s) {
     const hm_data *d = s ? &s->d : NULL;
     const char *why = NULL;
@@ -352,6 +352,8 @@ static int valid_state(hm_instance *inst, const char *fn, const hm_saved *s) {
             if ((d->m[i] != 0.0 && d->m[i] != 1.0) ||
                 (d->ahead_m[i] != 0.0 && d->ahead_m[i] != 1.0))
                 why = "it holds a mode other than 0 or 1";
+    if (!why && d->initialized != 0 && d->initialized != 1)
+        why = "its initialized flag is neither 0 nor 1";
     if (why) logmsg(inst, fmi2Error, "logStatusError", "%s: %s", fn, why);
     return why == NULL;
 }
@@ -375,9 +377,17 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     const hm_saved *s = state;
     if (!allowed(inst, "fmi2SetFMUstate", S_ANY | S_ERROR)) return fmi2Error;
     if (!valid_state(inst, "fmi2SetFMUstate", s)) return fmi2Error;
+    /* a state taken before initialization holds no start state to continue from: it
+     * restores the parameters and settings of an instance not yet initialized, whose
+     * initialization then computes the start state as a fresh instance's does */
+    if (!s->d.initialized && !(inst->fmi_state & (S_INSTANTIATED | S_INIT))) {
+        logmsg(inst, fmi2Error, "logStatusError", "fmi2SetFMUstate: the state was taken "
+               "before initialization ended; set it before fmi2ExitInitializationMode "
+               "(after fmi2Reset, for one)");
+        return fmi2Error;  /* nothing was changed */
+    }
     inst->d = s->d;
     mark_good(inst);
-    if (inst->fmi_state & (S_INSTANTIATED | S_INIT)) inst->restored = 1;
     /* a restored state is a good point: a master can retry a discarded step from it */
     if (inst->fmi_state == S_FAILED) inst->fmi_state = S_STEP;
     return fmi2OK;

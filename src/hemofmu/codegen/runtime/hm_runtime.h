@@ -35,6 +35,9 @@ typedef struct {
 #define HM_DECLARE_SETTING(field, vr, start) double field;
     HM_SOLVER_SETTINGS(HM_DECLARE_SETTING)
 #undef HM_DECLARE_SETTING
+    int initialized;      /* initialization ended (here or in the instance a state was
+                           * taken from): initialization mode keeps x, z, m instead of
+                           * computing the start state */
     double h_next;        /* the step the controller proposes next (s) */
     double last_good_t;   /* fmi2LastSuccessfulTime */
     int dirty;            /* parameters/inputs/states changed: re-solve z and the modes */
@@ -73,7 +76,6 @@ typedef struct {
 typedef struct {
     hm_data d;
     int fmi_state;
-    int restored;         /* an FMU state was set before initialization ended: keep it */
     /* parameters set to a new value since the last good point, named when a step fails */
     unsigned char p_changed[HM_ARR(HM_NP)];
     fmi2Type type;
