@@ -114,7 +114,7 @@ def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
     (folder / "hm_model.h").write_text(model_header(table, kernel_sizes(functions), guid,
                                                     spec.fmi_types, RADAU_C,
                                                     spec.dae.constraint_messages,
-                                                    spec.dae.z_names))
+                                                    spec.dae.z_names, spec.dae.m_names))
     stage_jac = next(f for f in functions if f.name() == "hm_stage_jac")
     lu = stage_lu(stage_jac.sparsity_out(0), len(RADAU_C))
     (folder / "hm_stage_lu.h").write_text(stage_lu_header(lu))

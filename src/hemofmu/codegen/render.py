@@ -93,10 +93,11 @@ def solver_settings_macro(solver: dict[str, FmiVariable]) -> str:
 
 def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
                  fmi_types: tuple[str, ...], radau_c: tuple[float, ...],
-                 constraints: tuple[str, ...], algebraics: tuple[str, ...]) -> str:
+                 constraints: tuple[str, ...], algebraics: tuple[str, ...],
+                 modes: tuple[str, ...] = ()) -> str:
     """hm_model.h: sizes, value-reference blocks, parameter metadata, GUID, method nodes,
-    the states' typical magnitudes (error scale), the names of the implicit algebraics
-    (for the runtime's messages)."""
+    the states' typical magnitudes (error scale), the names of the implicit algebraics and
+    of the modes (for the runtime's messages)."""
     first = offsets(table)
     params = [v for v in table if v.kind == "parameter"]
     inputs = [v for v in table if v.kind == "input"]
@@ -132,6 +133,7 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
                                                for v in params]),
               c_array("double", "HM_U_START", [_c_double(v.start) for v in inputs]),
               c_array("char *const", "HM_VR_NAMES", names),
+              c_array("char *const", "HM_MODE_NAMES", [f'"{m}"' for m in modes]),
               f"#define HM_NCONSTRAINT {len(constraints)}",
               c_array("char *const", "HM_CONSTRAINT_MSGS",
                       ['"' + m.replace('"', "'") + '"' for m in constraints]),

@@ -93,11 +93,18 @@ class ReferenceSolver:
 
     def consistent_modes(self, t: float, x: np.ndarray, z: np.ndarray, u: np.ndarray,
                          p: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Toggle inconsistent modes until all signed guards are >= 0; returns (m, z)."""
+        """Toggle inconsistent modes until all signed guards are >= 0; returns (m, z).
+
+        The C runtime's rule (hm_modes.c hm_consistent_modes): the most negative signed
+        guard toggles first, and a guard that is NaN is a SimulationError naming its mode."""
         m = m.copy()
         for _ in range(4 * len(m) + 2):
             z = self.consistent_z(t, x, z, u, p, m)
             signed = self.signed_guards(t, x, z, u, p, m)
+            if np.isnan(signed).any():
+                mode = self.dae.m_names[int(np.argmax(np.isnan(signed)))]
+                raise SimulationError(f"the guard of mode {mode} is NaN at t = {t:.6f} s "
+                                      "(the model evaluated to NaN there)")
             if not (signed < 0.0).any():
                 return m, z
             worst = int(np.argmin(signed))  # the most negative first, as the C runtime does
