@@ -91,7 +91,8 @@ void hm_previous_polynomial(const hm_data *d, double th, double *out);
 int hm_polynomial_predicts(const hm_data *d, double h);
 
 /* ---- modes (hm_modes.c) ---- */
-/* the smallest signed guard (2 m_i - 1) g_i at (t, x, z), its index in *which if given */
+/* the smallest signed guard (2 m_i - 1) g_i at (t, x, z), its index in *which if given;
+ * NaN guards are skipped here (event location), hm_consistent_modes fails on them */
 double hm_min_signed_guard(hm_instance *inst, double t, const double *x, const double *z,
                            int *which);
 
