@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from hemofmu.cli import main
-from hemofmu.codegen.build import RUNTIME, FmuSpec
+from hemofmu.codegen.build import RUNTIME, FmuSpec, fmu_guid
 from hemofmu.codegen.cache import cache_folder, cached_fmu, cached_kernels, clear_cache, kernel_key
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
@@ -40,6 +40,14 @@ def test_the_key_follows_the_equations_not_the_values() -> None:
         kernel_key(spec_of(start.dae, start.parameters))
     assert kernel_key(spec_of(lvad.dae, lvad.parameters)) != \
         kernel_key(spec_of(normal.dae, normal.parameters))
+
+
+def test_the_guid_is_the_key_then_a_digest_of_the_start_values() -> None:
+    lvad, start = (load_model(n) for n in ("lvad", "lvad_start"))
+    guids = [fmu_guid(spec_of(m.dae, m.parameters)).strip("{}").replace("-", "")
+             for m in (lvad, start, lvad)]
+    assert guids[0] != guids[1] and guids[0] == guids[2]
+    assert all(g[:20] == kernel_key(spec_of(lvad.dae, lvad.parameters)) for g in guids)
 
 
 def described(dae: Dae, text: str) -> Dae:

@@ -1,7 +1,10 @@
 """Building the FMU: generate C from the Dae, compile the shared object, zip the .fmu.
 
-One digest of everything the FMU is made from (fmu_digest) is both its GUID and, in the
-kernel cache (codegen/cache.py), its key.
+One digest of everything the FMU is made from but the parameters' start values (fmu_digest)
+is the kernel cache's key (codegen/cache.py) and the first 20 hex digits of the GUID; the
+GUID's last 12 are a digest of the start values (fmu_guid), so two FMUs whose
+modelDescription.xml or binary differ never share a GUID, while the scenarios of one netlist
+still share a kernel.
 """
 
 from __future__ import annotations
@@ -104,13 +107,20 @@ def fmu_digest(spec: FmuSpec) -> str:
     return digest.hexdigest()
 
 
+def fmu_guid(spec: FmuSpec) -> str:
+    """The FMU's GUID: 20 hex digits of fmu_digest (the kernel key), then 12 of a digest of
+    the parameters' start values, which modelDescription.xml and hm_model.h also hold."""
+    values = hashlib.sha256(np.asarray(spec.parameters, dtype="<f8").tobytes()).hexdigest()
+    return "{" + str(uuid.UUID(fmu_digest(spec)[:20] + values[:12])) + "}"
+
+
 def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
     """Write all C sources into `folder`; returns (guid, modelDescription text)."""
     folder.mkdir(parents=True, exist_ok=True)
     functions = kernel_functions(spec.dae)
     generate_kernel(functions, str(folder))
     table = fmu_table(spec)
-    guid = "{" + str(uuid.UUID(fmu_digest(spec)[:32])) + "}"
+    guid = fmu_guid(spec)
     (folder / "hm_model.h").write_text(model_header(table, kernel_sizes(functions), guid,
                                                     spec.fmi_types, RADAU_C,
                                                     spec.dae.constraint_messages,

@@ -3,7 +3,8 @@
 Scenarios that share a netlist differ only in parameter values and timed events, which the
 FMU takes at run time (fmi2SetReal), so they share one kernel. A kernel is stored as
 `CACHE/IDENTIFIER-KEY.fmu`, KEY the digest of everything the FMU is generated from but the
-parameter values (codegen/build.fmu_digest, also the FMU's GUID): the flat model's functions
+parameter values (codegen/build.fmu_digest, also the first 20 hex digits of the FMU's GUID,
+whose last 12 digest the start values: build.fmu_guid): the flat model's functions
 and its variable table (names, units, descriptions), the runtime's C sources, this package's
 code generators and the casadi and fmpy versions. A changed equation, description, netlist
 or runtime builds a new kernel, anything else reuses the stored one.
@@ -31,8 +32,8 @@ def cache_folder() -> Path:
 
 
 def kernel_key(spec: FmuSpec) -> str:
-    """The cache key of `spec`'s kernel: the first 20 hex digits of its FMU's digest, whose
-    first 32 are also its GUID (build.fmu_digest: everything but parameter values)."""
+    """The cache key of `spec`'s kernel: the first 20 hex digits of its FMU's digest
+    (build.fmu_digest: everything but parameter values), which also begin its GUID."""
     return fmu_digest(spec)[:20]
 
 
