@@ -14,19 +14,15 @@ from hemofmu import progress
 from hemofmu.codegen.build import BuildError
 from hemofmu.errors import InputError
 from hemofmu.model.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
-from hemofmu.solve.catalogue import index_record
+from hemofmu.solve.catalogue import CLI_TABLE, shown_in
 from hemofmu.solve.reference import SimulationError
 from hemofmu.studies.cli_commands import add_study_commands
-
-TABLE_INDICES = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic_mmhg",
-                 "aortic_mean_mmhg", "la_mean_mmhg", "ra_mean_mmhg", "pa_systolic_mmhg",
-                 "pa_diastolic_mmhg", "lv_ejection_fraction", "blood_volume_drift_ml")
 
 
 def format_table(summary: dict) -> str:
     """A short text table of the main indices of one summary (labels and units from the
     index catalogue)."""
-    records = [index_record(key) for key in TABLE_INDICES if key in summary]
+    records = [r for r in shown_in(CLI_TABLE) if r.key in summary]
     lines = [f"{r.label:<30} {r.format(summary[r.key]):>10} {r.unit if r.unit != '1' else ''}"
              .rstrip() for r in records]
     lines.append(f"{'periodic steady state':<30} {summary['periodic_steady_state']!s:>10} "

@@ -15,7 +15,7 @@ from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_panels, plot_
 from hemofmu.progress import bar, stages
 from hemofmu.run.scenario import Run, run_scenario
 from hemofmu.run.writing import write_run
-from hemofmu.solve.catalogue import index_record
+from hemofmu.solve.catalogue import REPORT, shown_in
 from hemofmu.studies.sensitivity import sensitivity_study
 from hemofmu.studies.sensitivity_output import (
     floquet_text,
@@ -25,17 +25,6 @@ from hemofmu.studies.sensitivity_output import (
 )
 from hemofmu.vad.elastance_fit import fit_and_validate, plot_fit
 
-REPORT_KEYS = ("cardiac_output_l_min", "aortic_systolic_mmhg", "aortic_diastolic_mmhg",
-               "aortic_mean_mmhg", "la_mean_mmhg", "ra_mean_mmhg", "pa_systolic_mmhg",
-               "pa_diastolic_mmhg", "pa_mean_mmhg", "lv_ejection_fraction",
-               "rv_ejection_fraction", "lv_edv_ml", "lv_peak_pressure_mmhg",
-               "coronary_flow_ml_min", "coronary_diastolic_fraction",
-               "coronary_venous_mean_mmhg", "coronary_venous_max_mmhg",
-               "capillary_to_vein_min_ml_s", "vad_flow_l_min", "vad_stroke_volume_ml",
-               "vad_fill_fraction", "vad_full_fill_beat_fraction",
-               "vad_full_empty_beat_fraction", "total_systemic_flow_l_min",
-               "blood_volume_drift_ml",
-               "periodic_steady_state", "beats_simulated")
 FIG2_SCENARIOS = ("normal", "lhf", "lvad")
 
 
@@ -44,7 +33,7 @@ def index_table(runs: dict[str, Run]) -> str:
     values in the unit's decimals; blank where a model lacks it), one column per scenario."""
     names = list(runs)
     lines = ["| index | " + " | ".join(names) + " |", "|---" + "|--:" * len(names) + "|"]
-    for record in map(index_record, REPORT_KEYS):
+    for record in shown_in(REPORT):
         cells = [record.format(runs[name].summary[record.key])
                  if record.key in runs[name].summary else "" for name in names]
         lines.append(f"| {record.heading} | " + " | ".join(cells) + " |")

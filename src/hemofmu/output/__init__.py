@@ -1,1 +1,2 @@
-"""Results to files: locked reference summaries and the README tables read from them."""
+"""Result -> files: summary.json, timeseries.csv, the figures, and the locked reference
+summaries with the measured-figures table generated from them (docs/measured.md)."""

@@ -8,8 +8,8 @@ absolute floor of its locked tolerance and how it is shown. The summary (solve/i
 the locked references (output/locked.py), the sensitivity study and the calibration targets
 (studies/), the CLI's table and the demo report all read these records.
 
-A new index is one entry in INDICES (worked example: tests/test_catalogue.py,
-test_a_new_index_is_one_catalogue_entry); a new unit one row of UNITS. Signals are the
+A new index is one entry in INDICES (worked example: docs/architecture/add-index.md, and
+the test test_a_new_index_is_one_catalogue_entry); a new unit one row of UNITS. Signals are the
 netlists' business: a netlist's [outputs] are the columns of timeseries.csv and its [plots]
 the panels of a run's figures.
 """
@@ -39,6 +39,9 @@ HEART_PHASE = "phi_heart"  # the netlist symbol (an output, so an FMI variable) 
 RUN = "run"  # the group of the facts every summary holds (heart rate, blood volume, ...)
 INDEX_GROUPS = ("heart", "coronary", "pump")  # the groups a netlist's `indices` may name
 LOCK_RTOL = 5e-3  # relative tolerance of every locked index
+CLI_TABLE, REPORT = "cli", "report"  # the tables an index may be shown in: the table
+#   `hemofmu simulate` prints, and the demo report's table of every scenario
+BOTH, IN_REPORT = (CLI_TABLE, REPORT), (REPORT,)
 # unit -> (absolute floor of the locked tolerance, format of a value in tables)
 UNITS = {"mmHg": (0.05, ".1f"), "ml/s": (0.05, ".2f"), "ml/min": (0.5, ".1f"),
          "L/min": (0.005, ".2f"), "ml": (0.1, ".1f"), "1/min": (0.01, ".1f"),
@@ -62,6 +65,8 @@ class IndexRecord:
     atol: float | None = None  # absolute floor of the locked tolerance; None: by unit
     locked: bool = True  # False: a property of the solver, not of the model
     fmt: str | None = None  # format of a value; None: by unit
+    shown: tuple[str, ...] = ()  # the tables it is a row of (CLI_TABLE, REPORT), in
+    #   catalogue order
 
     @property
     def differentiable(self) -> bool:
@@ -89,58 +94,63 @@ class IndexRecord:
 
 
 def _heart(key: str, label: str, unit: str, signal: str, statistic: Statistic,
-           closure: tuple[str | None, str | None] | None = None) -> IndexRecord:
-    return IndexRecord(key, label, unit, "heart", (signal,), statistic, valve_closure=closure)
+           closure: tuple[str | None, str | None] | None = None,
+           shown: tuple[str, ...] = ()) -> IndexRecord:
+    return IndexRecord(key, label, unit, "heart", (signal,), statistic, valve_closure=closure,
+                       shown=shown)
 
 
 INDICES: tuple[IndexRecord, ...] = (
     IndexRecord("heart_rate_bpm", "heart rate", "1/min", RUN, (), RATE),
-    _heart("cardiac_output_l_min", "cardiac output", "L/min", "Q_ao", FLOW_L_MIN),
+    _heart("cardiac_output_l_min", "cardiac output", "L/min", "Q_ao", FLOW_L_MIN, shown=BOTH),
     _heart("stroke_volume_ml", "stroke volume", "ml", "Q_ao", VOLUME),
     _heart("lv_ejection_fraction", "LV ejection fraction", "1", "V_lv", EJECTION_FRACTION,
-           ("open_mi", "open_ao")),
-    _heart("lv_edv_ml", "LV end-diastolic volume", "ml", "V_lv", MAXIMUM, ("open_mi", None)),
+           ("open_mi", "open_ao"), shown=BOTH),
+    _heart("lv_edv_ml", "LV end-diastolic volume", "ml", "V_lv", MAXIMUM, ("open_mi", None),
+           shown=IN_REPORT),
     _heart("lv_esv_ml", "LV end-systolic volume", "ml", "V_lv", MINIMUM, (None, "open_ao")),
-    _heart("lv_peak_pressure_mmhg", "LV peak pressure", "mmHg", "P_lv", MAXIMUM),
+    _heart("lv_peak_pressure_mmhg", "LV peak pressure", "mmHg", "P_lv", MAXIMUM, shown=IN_REPORT),
     _heart("rv_ejection_fraction", "RV ejection fraction", "1", "V_rv", EJECTION_FRACTION,
-           ("open_tr", "open_pu")),
+           ("open_tr", "open_pu"), shown=IN_REPORT),
     _heart("rv_output_l_min", "RV output", "L/min", "Q_pu", FLOW_L_MIN),
-    _heart("aortic_systolic_mmhg", "aortic systolic", "mmHg", "P_as", MAXIMUM),
-    _heart("aortic_diastolic_mmhg", "aortic diastolic", "mmHg", "P_as", MINIMUM),
-    _heart("aortic_mean_mmhg", "aortic mean", "mmHg", "P_as", MEAN),
-    _heart("la_mean_mmhg", "left atrial mean", "mmHg", "P_la", MEAN),
-    _heart("ra_mean_mmhg", "right atrial mean", "mmHg", "P_ra", MEAN),
-    _heart("pa_systolic_mmhg", "pulmonary arterial systolic", "mmHg", "P_ap", MAXIMUM),
-    _heart("pa_diastolic_mmhg", "pulmonary arterial diastolic", "mmHg", "P_ap", MINIMUM),
-    _heart("pa_mean_mmhg", "pulmonary arterial mean", "mmHg", "P_ap", MEAN),
+    _heart("aortic_systolic_mmhg", "aortic systolic", "mmHg", "P_as", MAXIMUM, shown=BOTH),
+    _heart("aortic_diastolic_mmhg", "aortic diastolic", "mmHg", "P_as", MINIMUM, shown=BOTH),
+    _heart("aortic_mean_mmhg", "aortic mean", "mmHg", "P_as", MEAN, shown=BOTH),
+    _heart("la_mean_mmhg", "left atrial mean", "mmHg", "P_la", MEAN, shown=BOTH),
+    _heart("ra_mean_mmhg", "right atrial mean", "mmHg", "P_ra", MEAN, shown=BOTH),
+    _heart("pa_systolic_mmhg", "pulmonary arterial systolic", "mmHg", "P_ap", MAXIMUM, shown=BOTH),
+    _heart("pa_diastolic_mmhg", "pulmonary arterial diastolic", "mmHg", "P_ap", MINIMUM,
+           shown=BOTH),
+    _heart("pa_mean_mmhg", "pulmonary arterial mean", "mmHg", "P_ap", MEAN, shown=IN_REPORT),
     IndexRecord("coronary_flow_ml_min", "coronary flow", "ml/min", "coronary", ("Q_art",),
-                FLOW_ML_MIN),
+                FLOW_ML_MIN, shown=IN_REPORT),
     IndexRecord("coronary_diastolic_fraction", "coronary flow share in diastole", "1",
-                "coronary", ("Q_art", "P_lv", "P_la", "Q_ao"), DIASTOLIC_FRACTION),
+                "coronary", ("Q_art", "P_lv", "P_la", "Q_ao"), DIASTOLIC_FRACTION, shown=IN_REPORT),
     IndexRecord("coronary_venous_mean_mmhg", "coronary venous mean", "mmHg", "coronary",
-                ("P_ven",), MEAN),
+                ("P_ven",), MEAN, shown=IN_REPORT),
     IndexRecord("coronary_venous_max_mmhg", "coronary venous maximum", "mmHg", "coronary",
-                ("P_ven",), MAXIMUM),
+                ("P_ven",), MAXIMUM, shown=IN_REPORT),
     IndexRecord("capillary_to_vein_min_ml_s", "coronary capillary-to-vein flow, minimum",
-                "ml/s", "coronary", ("Q_cv",), MINIMUM),
-    IndexRecord("vad_flow_l_min", "pump flow", "L/min", "pump", ("Q_out",), FLOW_L_MIN, True),
+                "ml/s", "coronary", ("Q_cv",), MINIMUM, shown=IN_REPORT),
+    IndexRecord("vad_flow_l_min", "pump flow", "L/min", "pump", ("Q_out",), FLOW_L_MIN, True,
+                shown=IN_REPORT),
     IndexRecord("vad_stroke_volume_ml", "pump stroke volume", "ml", "pump",
-                ("Q_out", "phi_vad"), PUMP_STROKE_VOLUME, True),
+                ("Q_out", "phi_vad"), PUMP_STROKE_VOLUME, True, shown=IN_REPORT),
     IndexRecord("vad_fill_fraction", "pump fill fraction (largest per pump beat)", "1",
-                "pump", ("fill_vad", "phi_vad"), PER_PUMP_BEAT_MAX, True),
+                "pump", ("fill_vad", "phi_vad"), PER_PUMP_BEAT_MAX, True, shown=IN_REPORT),
     IndexRecord("vad_full_fill_beat_fraction", "pump beats with full fill", "1", "pump",
-                ("full_fill_vad", "phi_vad"), PER_PUMP_BEAT_MAX, True),
+                ("full_fill_vad", "phi_vad"), PER_PUMP_BEAT_MAX, True, shown=IN_REPORT),
     IndexRecord("vad_full_empty_beat_fraction", "pump beats with full empty", "1", "pump",
-                ("full_empty_vad", "phi_vad"), PER_PUMP_BEAT_MAX, True),
+                ("full_empty_vad", "phi_vad"), PER_PUMP_BEAT_MAX, True, shown=IN_REPORT),
     IndexRecord("total_systemic_flow_l_min", "total systemic flow", "L/min", "coronary",
-                ("Q_sa", "Q_art"), TOTAL_FLOW_L_MIN, True),
+                ("Q_sa", "Q_art"), TOTAL_FLOW_L_MIN, True, shown=IN_REPORT),
     IndexRecord("blood_volume_ml", "blood volume", "ml", RUN, ("V_total",)),
     IndexRecord("blood_volume_drift_ml", "blood volume drift", "ml", RUN, ("V_total",),
-                atol=1e-6, fmt=".1e"),
-    IndexRecord("periodic_steady_state", "periodic steady state", "", RUN),
+                atol=1e-6, fmt=".1e", shown=BOTH),
+    IndexRecord("periodic_steady_state", "periodic steady state", "", RUN, shown=IN_REPORT),
     IndexRecord("periodic_change", "change over the last beat (relative)", "1", RUN,
                 locked=False, fmt=".1e"),
-    IndexRecord("beats_simulated", "beats simulated", "", RUN, locked=False),
+    IndexRecord("beats_simulated", "beats simulated", "", RUN, locked=False, shown=IN_REPORT),
     IndexRecord("beats_averaged", "beats averaged", "", RUN, locked=False),
     IndexRecord("mode_events_located", "mode events located", "", RUN, locked=False),
 )
@@ -154,6 +164,11 @@ def index_record(key: str) -> IndexRecord:
     except KeyError:
         raise KeyError(f"{key!r} is not in the index catalogue (hemofmu.solve.catalogue)") \
             from None
+
+
+def shown_in(table: str) -> list[IndexRecord]:
+    """The rows of a table (CLI_TABLE, REPORT), in catalogue order."""
+    return [r for r in INDICES if table in r.shown]
 
 
 def statistic_indices(groups: tuple[str, ...] = (RUN, *INDEX_GROUPS)) -> list[IndexRecord]:

@@ -5,10 +5,9 @@
  *
  * Co-simulation integrates the hybrid DAE with the 2-stage Radau IIA method (order 3,
  * L-stable, stiffly accurate), modes held fixed within a step. After each step the signed
- * guards (2 m - 1) g are checked; if one is negative the switching time is located by
- * Illinois regula falsi on the step length (each trial a full Newton solve, the first
- * trial from the collocation polynomial), the step is cut there, the mode toggles and
- * the algebraics are re-solved. The step length is error-controlled between step_min and
+ * guards (2 m - 1) g are checked; if one is negative the switching time is located on the
+ * step's collocation polynomial by Illinois regula falsi (hm_events.c), the step is cut
+ * there, the mode toggles (hm_modes.c) and the algebraics are re-solved. The step length is error-controlled between step_min and
  * step_max, on levels step_max / 2^k, and steps end on multiples of their level and on
  * events, never on communication points: a point inside a step is read off the step's
  * collocation polynomial (hm_advance), so communication points change no result unless
