@@ -1,7 +1,14 @@
-"""Shared fixtures: the models folder, a writable copy of it, one closed-loop run per scenario."""
+"""Shared fixtures: the models folder, a writable copy of it, one closed-loop run per scenario.
+
+The tests keep their compiled kernels in the checkout's own cache, `.cache/kernels` beside
+pyproject.toml (ignored by git): kernels compile once across runs, and the user's cache
+($HEMOFMU_CACHE or ~/.cache/hemofmu) is never read or written. It is set here, before any
+test builds a kernel; a test that needs a private cache sets HEMOFMU_CACHE to a tmp_path.
+"""
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -10,6 +17,16 @@ import pytest
 
 from hemofmu.fmu.scenario_run import Run, run_scenario
 from hemofmu.model.scenarios import models_root
+
+
+def checkout_root() -> Path:
+    """The folder holding pyproject.toml above this file."""
+    here = Path(__file__).resolve()
+    return next(folder for folder in here.parents if (folder / "pyproject.toml").exists())
+
+
+TEST_CACHE = checkout_root() / ".cache" / "kernels"
+os.environ["HEMOFMU_CACHE"] = str(TEST_CACHE)  # read when a kernel is looked up, not on import
 
 
 def replace_once(path: Path, old: str, new: str) -> None:
