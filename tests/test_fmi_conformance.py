@@ -128,11 +128,36 @@ def test_a_state_set_in_initialization_mode_is_kept(normal: Unzipped) -> None:
 
 
 def test_states_can_be_got_and_set_before_initialization(normal: Unzipped) -> None:
+    heart_rate = [normal.vr["HR"]]
     slave = normal.slave("fresh")
+    slave.setReal(heart_rate, [MARKER])
     state = slave.getFMUstate()
+    slave.setReal(heart_rate, [60.0])
     slave.setFMUstate(state)
     slave.freeFMUstate(state)
+    initialized(slave)
+    assert slave.getReal(heart_rate) == [MARKER]
+    slave.terminate()
     slave.freeInstance()
+
+
+@pytest.mark.xfail(strict=True, reason="defect in hm_fmi2.c: fmi2SetFMUstate before "
+                   "initialization marks the instance restored, so fmi2ExitInitializationMode "
+                   "keeps the saved x (all 0, not yet initialized) instead of the start state")
+def test_a_state_got_before_initialization_starts_like_a_fresh_instance(
+        normal: Unzipped) -> None:
+    heart_rate = [normal.vr["HR"]]
+    restored, fresh = normal.slave("restored"), normal.slave("fresh")
+    state = restored.getFMUstate()
+    restored.setFMUstate(state)
+    restored.freeFMUstate(state)
+    for instance in (restored, fresh):
+        instance.setReal(heart_rate, [MARKER])
+        initialized(instance)
+    assert np.array_equal(states(normal, restored), states(normal, fresh))
+    for instance in (restored, fresh):
+        instance.terminate()
+        instance.freeInstance()
 
 
 @pytest.mark.parametrize("corruption", ["nan", "inf"])
