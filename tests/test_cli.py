@@ -8,10 +8,13 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
+from conftest import checkout_root
 
 import hemofmu.model.scenarios
 from hemofmu.cli import main
+from hemofmu.output.locked import load_locked
 
 SUMMARY_KEYS = {
     "heart_rate_bpm", "cardiac_output_l_min", "stroke_volume_ml", "lv_ejection_fraction",
@@ -26,6 +29,8 @@ CSV_HEADER = ["t", "P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_vs
               "P_vp", "Q_ao", "Q_mi", "Q_tr", "Q_pu", "V_total",
               "P_lca", "P_lcx", "P_lad", "P_ven", "Q_art", "Q_lcx1", "Q_lad1", "Q_lcx2",
               "Q_lad2", "Q_ven", "Q_ex", "V_lcx", "V_lad", "V_ven"]
+REFERENCE = checkout_root() / "tests" / "reference"
+START_TRANSIENT = 0.05  # two beats from the start: CO 2 % off the periodic steady state
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 LA_C = 'C = { value = 19.23, unit = "ml/mmHg", source = "Ursino 1998 (C_la)" }'
 
@@ -81,7 +86,25 @@ def test_summary_json(simulated: Path) -> None:
     assert summary["beats_simulated"] == 2
     assert summary["periodic_steady_state"] is False
     assert summary["blood_volume_ml"] == pytest.approx(5100.0)
-    assert summary["cardiac_output_l_min"] > 0.0
+    heart_rate, stroke_volume = summary["heart_rate_bpm"], summary["stroke_volume_ml"]
+    assert summary["cardiac_output_l_min"] == pytest.approx(heart_rate * stroke_volume / 1000)
+    locked = load_locked(REFERENCE)["normal"]["cardiac_output_l_min"]["value"]
+    assert summary["cardiac_output_l_min"] == pytest.approx(locked, rel=START_TRANSIENT)
+
+
+def test_summary_is_the_mean_of_the_timeseries_over_the_beats(simulated: Path) -> None:
+    summary = json.loads((simulated / "summary.json").read_text())
+    data = np.genfromtxt(simulated / "timeseries.csv", delimiter=",", names=True)
+    beats_end = summary["beats_averaged"] * 60.0 / summary["heart_rate_bpm"]  # s
+    inside = data["t"] <= beats_end + 1e-9
+    t = data["t"][inside]
+
+    def mean(column: str) -> float:
+        return float(np.trapezoid(data[column][inside], t) / beats_end)
+
+    assert summary["cardiac_output_l_min"] == pytest.approx(mean("Q_ao") * 0.06, rel=1e-6)
+    assert summary["aortic_mean_mmhg"] == pytest.approx(mean("P_as"), rel=1e-6)
+    assert summary["la_mean_mmhg"] == pytest.approx(mean("P_la"), rel=1e-6)
 
 
 def test_timeseries_csv(simulated: Path) -> None:
