@@ -9,12 +9,12 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from distributed import Client
 
 from hemofmu.cli import main
 from hemofmu.errors import InputError
@@ -156,7 +156,8 @@ def test_a_scheduler_and_two_workers_started_by_hand(tmp_path: Path) -> None:
                                "--nthreads", "1", "--no-dashboard"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        time.sleep(8.0)
+        with Client(f"tcp://127.0.0.1:{port}", timeout="60s") as client:
+            client.wait_for_workers(2, timeout=60)  # instead of a fixed 8 s sleep
         out = tmp_path / "cluster"
         assert main(["gsa", "normal", "--method", "morris", "--n", "2", "--ranges",
                      str(write(tmp_path, SMALL)), "--out", str(out),
