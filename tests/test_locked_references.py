@@ -37,8 +37,22 @@ def test_kernel_reproduces_the_locked_summary(name: str, request: pytest.Fixture
     assert mismatches(run.summary, LOCKED[name]) == []
 
 
+# The reference solver (IDAS, rtol 1e-9) is rerun on one scenario per code path it takes; the
+# kernel reproduces every scenario's lock above. Left out (seconds of IDAS in the full run of
+# 18 Dec 2026, 2 loaded cores): lvad_co 69 (lvad_counter's netlist and code, pump delay 0),
+# lvad_start 121 (lvad's netlist with a timed event; events are cso's path), lvad 194 (its
+# pump is bivad's LVAD, and lvad_apex's, on the same asynchronous driver), rvad 53 (bivad's
+# RVAD).
+SAME_PATH_AS_ANOTHER = ("lvad_co", "lvad_start", "lvad", "rvad")
+REFERENCE_CHECKED = sorted(set(LOCKED) - set(SAME_PATH_AS_ANOTHER))
+
+
+def test_every_left_out_scenario_is_locked() -> None:
+    assert set(SAME_PATH_AS_ANOTHER) < set(LOCKED)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(LOCKED))
+@pytest.mark.parametrize("name", REFERENCE_CHECKED)
 def test_reference_solver_reproduces_the_locked_summary(name: str,
                                                         request: pytest.FixtureRequest) -> None:
     run = (request.getfixturevalue(f"{name}_reference") if name in CLOSED_LOOP
