@@ -3,9 +3,9 @@
     components -> model -> solve, codegen -> output -> fmu -> run -> studies, vad -> demo -> cli
 
 Stages on one level (solve and codegen; studies and vad) may import each other; `errors`,
-`progress` and the package root (`hemofmu.__version__`) are importable by all. Every module's imports
-are read with `ast`, those inside functions and `if TYPE_CHECKING:` included, so a late
-import cannot hide a dependency back up the stages.
+`progress` and the package root (`hemofmu.__version__`) are importable by all. Every
+module's imports are read with `ast`, those inside functions and `if TYPE_CHECKING:`
+included, so a late import cannot hide a dependency back up the stages.
 """
 
 from __future__ import annotations
