@@ -6,6 +6,7 @@ beat that meets the tolerance; a unit without a heart advances in fixed stretche
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -14,11 +15,11 @@ from hemofmu.model import Model, load_model
 from hemofmu.model.dae import Dae
 from hemofmu.model.parameters import Entry
 from hemofmu.model.scenarios import UNITS, Event
-from hemofmu.solve import master_loop as run_loop_module  # renamed on another branch: fix here
+from hemofmu.solve import master_loop as run_loop_module  # solve/run_loop.py on main
+from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.periodic import moving_states, phase_rates
 
-run_loop, OPEN_LOOP_STRETCH = run_loop_module.run_loop, run_loop_module.OPEN_LOOP_STRETCH
-SETTINGS = (1e-3, 3)  # periodic tolerance, minimum beats
+OPEN_LOOP_STRETCH = run_loop_module.OPEN_LOOP_STRETCH
 
 
 class ScriptedStepper:
@@ -47,6 +48,15 @@ class ScriptedStepper:
         self.changes.append((self.t, name, value))
 
 
+def loop(model: Model, stepper: ScriptedStepper, experiment: Experiment,
+         progress: Callable[[float], None] | None = None) -> run_loop_module.LoopOutcome:
+    """run_loop on `stepper`. On this branch it takes the Experiment's fields; on main
+    (solve/run_loop.py) `run_loop(model.dae, model.parameters, stepper, experiment, progress)`."""
+    return run_loop_module.run_loop(
+        model.dae, model.parameters, stepper, experiment.duration, experiment.until_periodic,
+        (experiment.periodic_tolerance, experiment.min_beats), experiment.events, progress)
+
+
 @pytest.fixture(scope="module")
 def normal() -> Model:
     return load_model("normal")
@@ -58,7 +68,7 @@ def event(time: float, name: str, value: float) -> Event:
 
 def test_stretches_end_at_beat_ends_and_the_duration(normal: Model) -> None:
     stepper = ScriptedStepper(normal.dae, normal.parameters, half_life=math.inf)
-    outcome = run_loop(normal.dae, normal.parameters, stepper, 2.0, False, SETTINGS, (), None)
+    outcome = loop(normal, stepper, Experiment(2.0, until_periodic=False))
     assert stepper.stops == pytest.approx([0.8, 1.6, 2.0])  # 75 /min: 0.8 s beats
     assert outcome.beats == pytest.approx([0.0, 0.8, 1.6])
     assert outcome.common_period == 1 and outcome.applied == []
@@ -67,8 +77,8 @@ def test_stretches_end_at_beat_ends_and_the_duration(normal: Model) -> None:
 def test_an_event_ends_a_stretch_and_sets_the_beat_length(normal: Model) -> None:
     stepper = ScriptedStepper(normal.dae, normal.parameters, half_life=math.inf)
     beats: list[float] = []
-    outcome = run_loop(normal.dae, normal.parameters, stepper, 2.5, False, SETTINGS,
-                       (event(1.0, "HR", 60.0),), beats.append)
+    outcome = loop(normal, stepper, Experiment(2.5, until_periodic=False,
+                                               events=(event(1.0, "HR", 60.0),)), beats.append)
     full = normal.dae.aliases["HR"]
     assert stepper.changes == [(pytest.approx(1.0), full, 60.0)]
     assert outcome.applied == [(pytest.approx(1.0), "HR", 60.0)]
@@ -80,7 +90,7 @@ def test_an_event_ends_a_stretch_and_sets_the_beat_length(normal: Model) -> None
 
 def test_the_run_stops_at_the_first_periodic_beat(normal: Model) -> None:
     stepper = ScriptedStepper(normal.dae, normal.parameters, half_life=0.8)
-    outcome = run_loop(normal.dae, normal.parameters, stepper, 60.0, True, SETTINGS, (), None)
+    outcome = loop(normal, stepper, Experiment(60.0))
     # the beat-to-beat change at beat k is 2^-k: first below 1e-3 at beat 10
     assert outcome.periodic
     assert len(outcome.beats) == 11 and stepper.t == pytest.approx(8.0)
@@ -89,7 +99,7 @@ def test_the_run_stops_at_the_first_periodic_beat(normal: Model) -> None:
 
 def test_a_run_to_a_duration_goes_on_past_the_periodic_beat(normal: Model) -> None:
     stepper = ScriptedStepper(normal.dae, normal.parameters, half_life=0.8)
-    outcome = run_loop(normal.dae, normal.parameters, stepper, 12.0, False, SETTINGS, (), None)
+    outcome = loop(normal, stepper, Experiment(12.0, until_periodic=False))
     assert outcome.periodic and stepper.t == pytest.approx(12.0)
     assert len(outcome.beats) == 16
 
@@ -98,6 +108,6 @@ def test_a_unit_without_a_heart_advances_in_fixed_stretches() -> None:
     pump = load_model("polvad", folder=UNITS)
     assert pump.dae.heart_phase is None
     stepper = ScriptedStepper(pump.dae, pump.parameters, half_life=math.inf)
-    outcome = run_loop(pump.dae, pump.parameters, stepper, 2.5, False, SETTINGS, (), None)
+    outcome = loop(pump, stepper, Experiment(2.5, until_periodic=False))
     assert stepper.stops == pytest.approx([OPEN_LOOP_STRETCH, 2 * OPEN_LOOP_STRETCH, 2.5])
     assert outcome.beats == [0.0] and outcome.common_period == 1
