@@ -130,10 +130,16 @@ def test_a_state_set_in_initialization_mode_is_kept(normal: Unzipped) -> None:
 
 
 def test_states_can_be_got_and_set_before_initialization(normal: Unzipped) -> None:
+    heart_rate = [normal.vr["HR"]]
     slave = normal.slave("fresh")
+    slave.setReal(heart_rate, [MARKER])
     state = slave.getFMUstate()
+    slave.setReal(heart_rate, [60.0])
     slave.setFMUstate(state)
     slave.freeFMUstate(state)
+    initialized(slave)
+    assert slave.getReal(heart_rate) == [MARKER]
+    slave.terminate()
     slave.freeInstance()
 
 
