@@ -17,6 +17,7 @@ from hemofmu.model.scenarios import SCENARIOS, UNITS, load_scenario, scenario_na
 from hemofmu.solve.catalogue import CLI_TABLE, shown_in
 from hemofmu.solve.reference import SimulationError
 from hemofmu.studies.cli_commands import add_study_commands
+from hemofmu.vad.cli_commands import add_vad_commands
 
 
 def format_table(summary: dict) -> str:
@@ -63,64 +64,6 @@ def cmd_build_fmu(args: argparse.Namespace) -> int:
     spec = scenario_spec(load_model(args.scenario, folder=folder), args.fmi_type)
     path = build_fmu(spec, Path(args.out))
     print(f"wrote {path} ({spec.identifier}, FMI 2.0 {'+'.join(spec.fmi_types)})")
-    return 0
-
-
-def cmd_fit_vad(args: argparse.Namespace) -> int:
-    """Fit method 1 to method 2 with IPOPT; write the report, optionally the parameter file."""
-    import json
-
-    from hemofmu.model.scenarios import models_root
-    from hemofmu.output.files import json_writer, write_outputs
-    from hemofmu.vad.elastance_fit import (
-        ELASTANCE_FILE,
-        fit_and_validate,
-        parameter_file_text,
-        plot_fit,
-    )
-
-    report = fit_and_validate()
-    out = Path(args.out)
-    write_outputs(out, {"vad_fit.json": json_writer(report),
-                        "vad_fit.png": lambda p: plot_fit(report, p)})
-    if args.write:
-        (models_root() / "parameters" / ELASTANCE_FILE).write_text(parameter_file_text(report))
-    print(json.dumps({k: v for k, v in report.items() if k != "beat"}, indent=2))
-    return 0
-
-
-def cmd_identify_vad(args: argparse.Namespace) -> int:
-    """The POLVAD identification experiment: fuzzy ARX model, table, Figs. 8-10."""
-    from hemofmu.model.scenarios import models_root
-    from hemofmu.output.files import json_writer, write_outputs
-    from hemofmu.vad.figures import write_figures
-    from hemofmu.vad.identification_study import (
-        comparison_table,
-        per_series_table,
-        run_identification_study,
-    )
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    run = run_identification_study(Path(args.data) if args.data else None, out,
-                                   models_root() if args.write else None)
-    report = {k: v for k, v in run.items() if k not in ("flows", "series", "identified")}
-    table = comparison_table(report) + "\n\n" + per_series_table(report) + "\n"
-    write_outputs(out, {"identification.json": json_writer(report),
-                        "comparison.md": lambda p: p.write_text(table)})
-    write_figures(run, out)
-    print(table)
-    print(f"wrote {out}/identification.json, comparison.md, fig8-10 PNGs; unit files "
-          f"{', '.join(report['unit_files'])} ({report['seconds']:.1f} s)")
-    return 0
-
-
-def cmd_rig_data(args: argparse.Namespace) -> int:
-    """Regenerate the stored POLVAD rig series (CSV)."""
-    from hemofmu.vad.rig import DATA, generate
-
-    for path in generate(Path(args.out) if args.out else DATA):
-        print(f"wrote {path}")
     return 0
 
 
@@ -269,21 +212,6 @@ def parser() -> argparse.ArgumentParser:
     fmu.add_argument("--out", required=True, help="the .fmu file to write")
     fmu.add_argument("--fmi-type", default="both", choices=("cs", "me", "both"))
     fmu.set_defaults(func=cmd_build_fmu)
-    fitting = sub.add_parser("fit-vad", help="fit the method-1 POLVAD to method 2 (IPOPT)")
-    fitting.add_argument("--out", default="out/vad_fit")
-    fitting.add_argument("--write", action="store_true",
-                         help="store the fitted values in models/parameters/")
-    fitting.set_defaults(func=cmd_fit_vad)
-    ident = sub.add_parser("identify-vad", help="identify the fuzzy ARX POLVAD model (method "
-                           "3) from rig or measured series; compare all methods")
-    ident.add_argument("--data", help="folder of series CSVs (default: the stored rig data)")
-    ident.add_argument("--out", default="out/identify_vad", help="output folder")
-    ident.add_argument("--write", action="store_true",
-                       help="write the unit files into the models folder (else into OUT/models)")
-    ident.set_defaults(func=cmd_identify_vad)
-    rig = sub.add_parser("rig-data", help="regenerate the simulated POLVAD rig series")
-    rig.add_argument("--out", help="folder (default: the package's vad/data)")
-    rig.set_defaults(func=cmd_rig_data)
     jac = sub.add_parser("jacobian", help="eigenvalues of the linearised DAE over one beat")
     jac.add_argument("scenario")
     jac.add_argument("--out", required=True)
@@ -315,6 +243,7 @@ def parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="simulate every scenario and write a report")
     demo.add_argument("--out", default="out")
     demo.set_defaults(func=cmd_demo)
+    add_vad_commands(sub)
     add_study_commands(sub)
     for command in sub.choices.values():
         command.add_argument("--quiet", action="store_true",
