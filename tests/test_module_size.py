@@ -1,16 +1,15 @@
 """Modules stay small (about 350 lines) unless their docstring says why they are long.
 
 A module over LIMIT lines passes only if its module docstring holds a line starting with
-MARKER and the reason, e.g. "Long because: the runtime's state machine is one table".
-Python only: the C runtime (codegen/runtime) is outside this check.
+MARKER and the reason, e.g. "Long because: the runtime's state machine is one table". The C
+runtime (codegen/runtime/*.c, *.h) is held to the same rule, its leading comment standing
+for the docstring.
 """
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
-
-import pytest
 
 import hemofmu
 
@@ -19,19 +18,25 @@ LIMIT = 350  # lines per module
 MARKER = "Long because:"
 
 
+def leading_text(path: Path, source: str) -> str:
+    """A Python module's docstring, or a C file's leading /* ... */ comment."""
+    if path.suffix == ".py":
+        return ast.get_docstring(ast.parse(source)) or ""
+    return source.split("*/", 1)[0] if source.lstrip().startswith("/*") else ""
+
+
 def too_long() -> list[str]:
     """Modules over LIMIT lines whose docstring gives no reason, with their length."""
     offenders = []
-    for path in sorted(PACKAGE.rglob("*.py")):
+    sources = [*PACKAGE.rglob("*.py"), *(PACKAGE / "codegen" / "runtime").glob("*.[ch]")]
+    for path in sorted(sources):
         source = path.read_text()
         lines = len(source.splitlines())
-        docstring = ast.get_docstring(ast.parse(source)) or ""
-        if lines > LIMIT and MARKER not in docstring:
+        if lines > LIMIT and MARKER not in leading_text(path, source):
             offenders.append(f"{path.relative_to(PACKAGE)}: {lines} lines")
     return offenders
 
 
-@pytest.mark.xfail(strict=False, reason="modules being split on other branches")
 def test_no_module_is_long_without_a_reason() -> None:
     offenders = too_long()
     assert not offenders, f"over {LIMIT} lines with no '{MARKER}' in the docstring:\n" + \

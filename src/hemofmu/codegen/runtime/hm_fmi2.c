@@ -1,10 +1,15 @@
-/* hemofmu runtime: the FMI 2.0 interface, part 1 - instance life cycle, values, FMU state,
- * directional derivatives (part 2, hm_fmi2_modes.c: co-simulation and model exchange).
+/* hemofmu runtime: the FMI 2.0 interface, part 1 - instance life cycle, values,
+ * directional derivatives (hm_fmi2_state.c: FMU state get/set/serialize; hm_fmi2_modes.c:
+ * co-simulation and model exchange).
  *
  * Value references are laid out in contiguous blocks (see hm_model.h): parameters,
  * solver settings, inputs, outputs, states, state derivatives, solver statistics. Every
  * fmi2 function of the standard is exported; call-order checks follow the FMI 2.0 state
  * machine.
+ *
+ * Long because: the life cycle and the typed get/set calls share their checks (allowed,
+ * settable, check_value, the constraint test before anything changes), which keeps them in
+ * one file; 19 of its functions are the standard's.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -13,8 +18,6 @@
 #include <string.h>
 
 #include "hm_fmi2_internal.h"
-
-#define STATE_MAGIC 0x686d666dU
 
 void logmsg(hm_instance *inst, fmi2Status status, const char *category,
                    const char *fmt, ...) {
@@ -323,116 +326,6 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                          const fmi2String value[]) {
     (void)vr; (void)value; return no_such(c, "fmi2SetString", n);
-}
-
-/* ---- FMU state ---- */
-typedef struct { unsigned magic; unsigned size; char guid[64]; hm_data d; } hm_saved;
-
-static int all_finite(const double *v, int n) {
-    for (int i = 0; i < n; i++)
-        if (!isfinite(v[i])) return 0;
-    return 1;
-}
-
-/* a state of this FMU (magic, size, GUID over its fixed length) with finite values, modes
- * of 0 or 1 and an initialized flag of 0 or 1; logs why not */
-static int valid_state(hm_instance *inst, const char *fn, const hm_saved *s) {
-    const hm_data *d = s ? &s->d : NULL;
-    const char *why = NULL;
-    if (!s || s->magic != STATE_MAGIC || s->size != sizeof(hm_saved) ||
-        memcmp(s->guid, HM_GUID, sizeof HM_GUID) != 0)
-        why = "not a state of this FMU";
-    else if (!isfinite(d->t) || !all_finite(d->x, HM_NX) || !all_finite(d->z, HM_NZ) ||
-             !all_finite(d->u, HM_NU) || !all_finite(d->p, HM_NP) ||
-             !all_finite(d->latch, HM_ND) || !all_finite(d->ahead_xz, HM_NX + HM_NZ) ||
-             !isfinite(d->ahead_t) || !all_finite(d->ahead_latch, HM_ND))
-        why = "it holds a value that is not finite";
-    else
-        for (int i = 0; i < HM_NM; i++)
-            if ((d->m[i] != 0.0 && d->m[i] != 1.0) ||
-                (d->ahead_m[i] != 0.0 && d->ahead_m[i] != 1.0))
-                why = "it holds a mode other than 0 or 1";
-    if (!why && d->initialized != 0 && d->initialized != 1)
-        why = "its initialized flag is neither 0 nor 1";
-    if (why) logmsg(inst, fmi2Error, "logStatusError", "%s: %s", fn, why);
-    return why == NULL;
-}
-
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    hm_instance *inst = c;
-    if (!allowed(inst, "fmi2GetFMUstate", S_ANY | S_ERROR)) return fmi2Error;
-    if (!state) return no_such(inst, "fmi2GetFMUstate (state is NULL)", 1);
-    hm_saved *s = *state ? *state : inst->cb->allocateMemory(1, sizeof(hm_saved));
-    if (!s) return fmi2Error;
-    s->magic = STATE_MAGIC;
-    s->size = sizeof(hm_saved);
-    snprintf(s->guid, sizeof s->guid, "%s", HM_GUID);
-    s->d = inst->d;
-    *state = s;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    hm_instance *inst = c;
-    const hm_saved *s = state;
-    if (!allowed(inst, "fmi2SetFMUstate", S_ANY | S_ERROR)) return fmi2Error;
-    if (!valid_state(inst, "fmi2SetFMUstate", s)) return fmi2Error;
-    /* a state taken before initialization holds no start state to continue from: it
-     * restores the parameters and settings of an instance not yet initialized, whose
-     * initialization then computes the start state as a fresh instance's does */
-    if (!s->d.initialized && !(inst->fmi_state & (S_INSTANTIATED | S_INIT))) {
-        logmsg(inst, fmi2Error, "logStatusError", "fmi2SetFMUstate: the state was taken "
-               "before initialization ended; set it before fmi2ExitInitializationMode "
-               "(after fmi2Reset, for one)");
-        return fmi2Error;  /* nothing was changed */
-    }
-    inst->d = s->d;
-    mark_good(inst);
-    /* a restored state is a good point: a master can retry a discarded step from it */
-    if (inst->fmi_state == S_FAILED) inst->fmi_state = S_STEP;
-    return fmi2OK;
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    hm_instance *inst = c;
-    if (!inst || !state) return fmi2Error;
-    if (*state) inst->cb->freeMemory(*state);
-    *state = NULL;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    (void)state;
-    if (!c || !size) return fmi2Error;
-    *size = sizeof(hm_saved);
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[],
-                                 size_t size) {
-    hm_instance *inst = c;
-    if (!inst || !state || !bytes || size < sizeof(hm_saved)) return fmi2Error;
-    memcpy(bytes, state, sizeof(hm_saved));
-    return fmi2OK;
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
-                                   fmi2FMUstate *state) {
-    hm_instance *inst = c;
-    hm_saved probe;
-    if (!inst || !bytes || !state) return fmi2Error;
-    if (size != sizeof(hm_saved)) {
-        logmsg(inst, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %zu bytes, expected"
-               " %zu", size, sizeof(hm_saved));
-        return fmi2Error;
-    }
-    memcpy(&probe, bytes, sizeof probe);
-    if (!valid_state(inst, "fmi2DeSerializeFMUstate", &probe)) return fmi2Error;
-    hm_saved *s = inst->cb->allocateMemory(1, sizeof(hm_saved));
-    if (!s) return fmi2Error;
-    *s = probe;
-    *state = s;
-    return fmi2OK;
 }
 
 /* ---- directional derivatives: unknowns = outputs or derivatives, knowns = states/inputs ---- */
