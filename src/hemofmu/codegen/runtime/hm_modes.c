@@ -4,7 +4,7 @@
  * all are consistent. A guard that is NaN (the model evaluated to NaN) is a failure naming
  * its mode, not a choice. solve/reference.py keeps the same rule (the two are compared on
  * every guard pattern of a table-driven model, NaN entries included, in
- * tests/test_runtime_switching.py). */
+ * tests/codegen/test_runtime_switching.py). */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>

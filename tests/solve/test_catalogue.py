@@ -30,7 +30,7 @@ from hemofmu.solve.catalogue import (
 )
 from hemofmu.solve.indices import check_index_groups
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 
 
 def test_every_record_has_a_unique_key_a_known_unit_and_group() -> None:

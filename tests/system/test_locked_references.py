@@ -20,7 +20,7 @@ from hemofmu.output.locked import (
 )
 from hemofmu.run.scenario import Run, run_scenario
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 LOCKED = load_locked(ROOT / "tests" / "reference")
 CLOSED_LOOP = ("normal", "lhf", "rhf", "cso")  # session fixtures; the others are `assisted`
 KERNEL_ONLY = ("normal_atrial",)  # kernel session fixtures without a reference fixture

@@ -22,7 +22,7 @@ TARGET_KEYS = ["cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg", "pa_m
 LHF_PARAMETERS = ["LH.ventricle.Emax", "LH.ventricle.V0", "blood_volume"]
 
 
-SHIPPED_TARGETS = Path(__file__).parents[1] / "models" / "targets" / "lhf_two_loads.toml"
+SHIPPED_TARGETS = Path(__file__).parents[2] / "models" / "targets" / "lhf_two_loads.toml"
 PRELOAD_REDUCED = -1000.0  # ml: lhf's second measured condition, 1 l less circulating blood
 
 

@@ -11,7 +11,7 @@ from hemofmu.cli import main
 from hemofmu.errors import InputError
 from hemofmu.model import load_model
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
+MODELS = Path(__file__).resolve().parents[2] / "models"
 
 CASES = {
     "overrides not a table": ("scenarios/normal.toml", "duration = 120.0",

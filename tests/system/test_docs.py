@@ -21,7 +21,7 @@ import pytest
 
 from hemofmu.cli import main
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 PAGES = (ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")))
 FENCE = re.compile(r"((?:^<!--[^\n]*-->\n)*)^```(python|console)\n(.*?)^```", re.S | re.M)
 NO_TEST = re.compile(r"<!-- no-test: (.+?) -->")

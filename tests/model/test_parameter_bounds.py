@@ -16,7 +16,7 @@ from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 
-SCENARIOS = sorted(p.stem for p in (Path(__file__).parents[1] / "models/scenarios").glob("*.toml"))
+SCENARIOS = sorted(p.stem for p in (Path(__file__).parents[2] / "models/scenarios").glob("*.toml"))
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
