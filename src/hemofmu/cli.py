@@ -100,8 +100,6 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     from hemofmu.studies.sensitivity import sensitivity_study
     from hemofmu.studies.sensitivity_output import plot_heat_map, plot_tornado, write_csv
 
-    progress.stage(f"sensitivity {args.scenario}: Newton shooting to periodic steady state and "
-                   "forward sensitivities (reference solver)")
     study = sensitivity_study(load_model(args.scenario), args.parameters, args.indices)
     out = Path(args.out)
     write_outputs(out, {"sensitivity.json": json_writer(study.to_json()),

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from hemofmu import progress
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
 from hemofmu.solve.event_sensitivity import Sensitivities
@@ -152,6 +153,8 @@ def sensitivity_study(model: Model, parameters: list[str] | None = None,
     dae, model = model.dae, steady_model(model)
     names = resolve_parameters(dae, parameters or default_parameters(dae))
     chosen = resolve_indices(dae, indices or list(available_indices(dae)))
+    progress.stage(f"sensitivity {model.scenario.name}: {len(chosen)} indices x {len(names)} "
+                   "parameters, Newton shooting and forward sensitivities (reference solver)")
     experiment = experiment or Experiment(duration=math.inf)
     p = model.parameters
     scales = np.array([parameter_scale(p[dae.index("p", n)]) for n in names])
