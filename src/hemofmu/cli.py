@@ -80,7 +80,8 @@ def cmd_jacobian(args: argparse.Namespace) -> int:
     """Linearise a scenario over its last steady beat; write jacobian.json and the figure."""
     from hemofmu.output.files import json_writer, write_outputs
     from hemofmu.run.scenario import run_scenario
-    from hemofmu.studies.jacobian import linearise_last_beat, plot_time_constants, summary
+    from hemofmu.studies.jacobian import linearise_last_beat, summary
+    from hemofmu.studies.jacobian_output import plot_time_constants
 
     linearisation = linearise_last_beat(run_scenario(args.scenario, solver=args.solver))
     figures = summary(linearisation)

@@ -31,7 +31,7 @@ import pandas as pd
 from hemofmu.errors import InputError
 from hemofmu.model import Model, load_model
 from hemofmu.model.parameters import normalise_unit, read_toml
-from hemofmu.output.plots import plt
+from hemofmu.studies.cohort_output import plot_cohort
 from hemofmu.studies.engine import Job, run_design
 from hemofmu.studies.sample_run import STATUSES
 from hemofmu.studies.study_options import checked_indices
@@ -131,29 +131,6 @@ def meets(table: pd.DataFrame, criteria: list[tuple[str, str, float]]) -> pd.Ser
     for index, op, value in criteria:
         mask &= table[index] >= value if op == ">=" else table[index] <= value
     return mask
-
-
-def plot_cohort(table: pd.DataFrame, indices: tuple[str, ...], title: str, out: Path) -> None:
-    """histograms.png (one panel per index, ok patients) and scatter.png (first two)."""
-    ok = table[table["status"] == "ok"]
-    fig, axes = plt.subplots(1, len(indices), figsize=(4 * len(indices), 3.2), squeeze=False)
-    for ax, index in zip(axes[0], indices, strict=True):
-        ax.hist(ok[index], bins=25)
-        ax.set_xlabel(index)
-        ax.set_ylabel("patients")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out / "histograms.png", dpi=110)
-    plt.close(fig)
-    fig, ax = plt.subplots(figsize=(5, 4))
-    ax.scatter(ok[indices[0]], ok[indices[1]], s=10)
-    ax.set_xlabel(indices[0])
-    ax.set_ylabel(indices[1])
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "scatter.png", dpi=110)
-    plt.close(fig)
 
 
 def run_cohort(scenario: str, n: int, distributions: Path, out: Path,

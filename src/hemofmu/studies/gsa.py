@@ -23,8 +23,8 @@ from SALib.sample import sobol as sobol_sample
 
 from hemofmu.errors import InputError
 from hemofmu.model import load_model
-from hemofmu.output.plots import plt
 from hemofmu.studies.engine import Job, run_design
+from hemofmu.studies.gsa_output import plot_indices
 from hemofmu.studies.ranges import Range, load_ranges
 from hemofmu.studies.sample_run import STATUSES
 from hemofmu.studies.study_options import DEFAULT_INDICES, METHODS, checked_indices
@@ -107,28 +107,6 @@ def counts(study: Study, table: pd.DataFrame) -> dict:
             "blocks_used": int(usable.sum()), "blocks": len(usable)}
 
 
-def plot_indices(study: Study, results: dict, out: Path) -> list[Path]:
-    """One bar figure per index: S1 and ST (Sobol) or mu* and sigma (Morris)."""
-    names = [r.name for r in study.ranges]
-    first, second = (("S1", "ST"), ("mu_star", "sigma"))[study.method == "morris"]
-    paths = []
-    for index, s in results.items():
-        fig, ax = plt.subplots(figsize=(8, 4))
-        x = np.arange(len(names))
-        errors = (s.get(f"{first}_conf"), s.get(f"{second}_conf"))
-        ax.bar(x - 0.2, s[first], 0.4, yerr=errors[0], label=first, capsize=2)
-        ax.bar(x + 0.2, s[second], 0.4, yerr=errors[1], label=second, capsize=2)
-        ax.set_xticks(x, names, rotation=60, ha="right", fontsize=7)
-        ax.set_title(f"{study.scenario}: {study.method} indices of {index}")
-        ax.legend()
-        fig.tight_layout()
-        path = out / f"{study.method}_{index}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
-    return paths
-
-
 def run_gsa(study: Study, out: Path, scheduler: str | None = None, workers: int | None = None,
             chunk_size: int = 10, show_progress: bool = True) -> dict:
     """Sample, run on the engine (resuming from OUT/chunks), analyse, write the outputs."""
@@ -143,7 +121,8 @@ def run_gsa(study: Study, out: Path, scheduler: str | None = None, workers: int 
                           "scale": r.scale} for r in study.ranges],
               "counts": counts(study, table), "indices": analyse(study, design, table)}
     (out / "indices.json").write_text(json.dumps(report, indent=2))
-    plot_indices(study, report["indices"], out)
+    plot_indices(study.scenario, study.method, [r.name for r in study.ranges],
+                 report["indices"], out)
     return report
 
 

@@ -15,14 +15,11 @@ the leaks through closed valves (R_closed = 1e5 mmHg s/ml), with time constants 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import casadi as ca
-import matplotlib.pyplot as plt
 import numpy as np
 
 from hemofmu.model.dae import Dae
-from hemofmu.output.plots import finish
 from hemofmu.run.scenario import Run
 from hemofmu.solve.reference import ReferenceSolver
 
@@ -111,17 +108,3 @@ def summary(lin: BeatLinearisation) -> dict:
             "oscillatory_max_frequency_hz": float(np.abs(lin.eigenvalues.imag).max()
                                                   / (2 * np.pi)),
             "per_mode": per_mode}
-
-
-def plot_time_constants(lin: BeatLinearisation, path: Path) -> None:
-    """Every time constant (s, log scale) over the beat, and the 2 ms kernel step."""
-    fig, ax = plt.subplots(figsize=(9, 5))
-    for k, eigenvalues in enumerate(lin.eigenvalues):
-        taus = 1.0 / decay_rates(eigenvalues)
-        ax.semilogy(np.full(taus.size, lin.t[k]), taus, ".", ms=2, color="C0")
-    ax.axhline(2e-3, color="r", lw=1, label="kernel step 2 ms")
-    ax.plot([], [], ".", color="C0", label="time constants 1/|Re lambda|")
-    ax.set_xlabel("time in the beat (s)")
-    ax.set_ylabel("time constant (s)")
-    ax.set_title("Linearised DAE over one beat (algebraics eliminated)")
-    finish(fig, [ax], path)
