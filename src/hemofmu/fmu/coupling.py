@@ -3,6 +3,8 @@
 Each communication step (Jacobi, zero-order hold): the circulation's P_la and P_as go to
 the pump as P_in and P_out, the pump's Q_in and Q_out go back as the port flows; then both
 step. The monolithic closed-loop LVAD FMU, stepped on the same grid, is the reference.
+Every output of each FMU is recorded (the circulation's first, then the pump's), so the
+summaries hold every index group their netlists name.
 """
 
 from __future__ import annotations
@@ -14,15 +16,9 @@ import numpy as np
 
 from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.run_fmu import recorded_result
-from hemofmu.solve.catalogue import HEART_PHASE, INDEX_GROUPS  # every group: recorded here
+from hemofmu.solve.catalogue import INDEX_GROUPS
 from hemofmu.solve.indices import summarize
 from hemofmu.solve.result import Result
-
-PUMP_SIGNALS = ("Q_in", "Q_out", "V_vad", "phi_vad", "fill_vad", "full_fill_vad",
-                "full_empty_vad", "P_pn")
-CIRCULATION_SIGNALS = ("P_lv", "V_lv", "P_rv", "V_rv", "P_la", "P_ra", "P_as", "P_ap", "Q_ao",
-                       "Q_pu", "Q_art", "P_ven", "P_lcx", "P_lad", "Q_mi", "V_total", "Q_cv",
-                       "Q_sa", HEART_PHASE)
 
 
 @dataclass(frozen=True)
@@ -37,7 +33,8 @@ class Fmus:
 def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) -> Result:
     """The two FMUs coupled every `step` seconds for `duration` seconds."""
     circulation, pump = FmuInstance(fmus.circulation, "circulation"), FmuInstance(fmus.pump, "pump")
-    names = (*CIRCULATION_SIGNALS, *PUMP_SIGNALS)
+    pump_outputs = [n for n in pump.outputs if n not in circulation.outputs]
+    names = [*circulation.outputs, *pump_outputs]
     times, rows = [], []
     for k in range(round(duration / step) + 1):
         p_la, p_as = circulation.get(["P_la", "P_as"])
@@ -47,14 +44,15 @@ def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) ->
         circulation.set("Q_vad_inlet", -q_in)
         circulation.set("Q_vad_outlet", q_out)
         times.append(circulation.time)
-        rows.append(np.concatenate([circulation.get(list(CIRCULATION_SIGNALS)),
-                                    pump.get(list(PUMP_SIGNALS))]))
+        rows.append(np.concatenate([circulation.get(circulation.outputs),
+                                    pump.get(pump_outputs)]))
         if k < round(duration / step):
             circulation.step_to((k + 1) * step)
             pump.step_to((k + 1) * step)
+    units = pump.units | circulation.units
     circulation.close()
     pump.close()
-    result = recorded_result(np.array(times), np.array(rows), list(names), {}, common_period)
+    result = recorded_result(np.array(times), np.array(rows), names, units, common_period)
     result.signals["V_total"] = result["V_total"] + result["V_vad"]
     return result
 
@@ -62,14 +60,14 @@ def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) ->
 def run_monolithic(fmus: Fmus, duration: float, step: float, common_period: int) -> Result:
     """The closed-loop LVAD FMU stepped on the same grid."""
     runner = FmuInstance(fmus.monolithic, "monolithic")
-    names = (*CIRCULATION_SIGNALS, *PUMP_SIGNALS)
-    times, rows = [0.0], [runner.get(list(names))]
+    times, rows = [0.0], [runner.get(runner.outputs)]
     for k in range(1, round(duration / step) + 1):
         runner.step_to(k * step)
         times.append(runner.time)
-        rows.append(runner.get(list(names)))
+        rows.append(runner.get(runner.outputs))
     runner.close()
-    return recorded_result(np.array(times), np.array(rows), list(names), {}, common_period)
+    return recorded_result(np.array(times), np.array(rows), runner.outputs, runner.units,
+                           common_period)
 
 
 COMPARED = ("cardiac_output_l_min", "aortic_mean_mmhg", "la_mean_mmhg", "lv_edv_ml",

@@ -62,6 +62,8 @@ class FmuInstance:
         self.folder = extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix="hemofmu-run-"))
         self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
         self.units = {v.name: v.unit or "" for v in self.description.modelVariables}
+        self.outputs = [v.name for v in self.description.modelVariables
+                        if v.causality == "output"]  # in value-reference order
         self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.folder,
                                modelIdentifier=self.description.coSimulation.modelIdentifier,
                                instanceName=instance)
