@@ -150,9 +150,11 @@ def outcome(found: tuple, start: np.ndarray) -> str:
 
 
 @pytest.mark.parametrize(("values", "starts"), [
-    ((-1.0, 0.0, 1.0), range(PATTERNS)),       # every sign pattern (ties, zeros), every start
+    ((-1.0, 0.0, 1.0), [0]),                   # every sign pattern (ties, zeros) from m = 0
+    pytest.param((-1.0, 0.0, 1.0), range(1, PATTERNS), marks=pytest.mark.slow),  # the others
     ((-2.0, -1.0, 1.0), [0]),                  # which of two negatives toggles first
-    ((-1.0, math.nan, 1.0), range(PATTERNS)),  # NaN guards, alone and beside negative ones
+    ((-1.0, math.nan, 1.0), [3]),              # NaN guards, alone and beside negative ones
+    pytest.param((-1.0, math.nan, 1.0), range(3), marks=pytest.mark.slow),
 ])
 def test_c_and_reference_toggle_alike_on_every_guard_pattern(
         runtime_rule: ctypes.CDLL, mode_names: tuple[str, ...], values: tuple[float, ...],

@@ -16,7 +16,7 @@ from hemofmu.model.parameters import check_entry, check_value, load_parameter_fi
 from hemofmu.model.scenarios import SCENARIOS, Event, Scenario, load_scenario
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=32)  # more than the netlists under models/ (13), so none is flattened twice
 def dae_of_netlist(path: Path) -> Dae:
     """Flatten a netlist file (cached: the DAE is frozen)."""
     return flatten(load_netlist(path))
