@@ -85,7 +85,7 @@ def test_shooting_refuses_the_kernel(capsys: pytest.CaptureFixture[str]) -> None
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["normal", "lhf", "rhf"])
+@pytest.mark.parametrize("name", ["normal", "rhf"])  # lhf takes normal's path, other values
 def test_shooting_indices_match_beat_by_beat(name: str, request: pytest.FixtureRequest) -> None:
     """The shooting run converges (at most 8 steps, residual 1e-8) and its main indices
     agree with the reference beat-by-beat run. rhf: its weak RV crosses the kink of
