@@ -24,7 +24,7 @@ def test_fuzzy_fmu_validates_and_equals_the_python_free_run() -> None:
     unit, model = stored_model()
     fmu = kernel_fmu(unit, ("cs", "me"))
     assert not validate_fmu(str(fmu))
-    full = decimated(load_series(DATA / "dP215.csv"), model.factor)
+    full = decimated(load_series(DATA / "dP215.csv.gz"), model.factor)
     rows = full.t < SECONDS
     series = Series(full.name, full.t[rows], {k: v[rows] for k, v in full.signals.items()})
     assert series.step == pytest.approx(unit.value("fuzzy.sample_time"))

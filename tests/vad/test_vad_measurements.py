@@ -1,14 +1,16 @@
-"""The measured-series CSV format: the stored rig data loads; every bad input is refused
-with a message naming the file and the line."""
+"""The measured-series CSV format (plain or gzip-compressed): the stored rig data loads;
+every bad input is refused with a message naming the file and the line."""
 
 from __future__ import annotations
 
+import gzip
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hemofmu.errors import InputError
+from hemofmu.vad.conditions import read_conditions
 from hemofmu.vad.measurements import load_folder, load_series
 from hemofmu.vad.rig import DATA, FLOW_PROBE_LAG, SAMPLE, flow_probe
 
@@ -25,11 +27,31 @@ def write(tmp_path: Path, lines: list[str]) -> Path:
 
 def test_stored_rig_data_loads_in_canonical_units() -> None:
     series = load_folder(DATA)
-    assert [s.set_difference for s in series] == [190.0, 215.0, 240.0, 265.0, 290.0]
+    conditions = read_conditions(DATA)
+    nominal = [s.set_difference for s in series if s.name.startswith("dP")]
+    assert nominal == [190.0, 215.0, 240.0, 265.0, 290.0]
     for s in series:
         assert s.step == pytest.approx(SAMPLE)
-        assert 20.0 <= s.t[-1] <= 30.0
+        assert s.t[-1] == pytest.approx(conditions[s.name].values["duration"])
+        assert s.set_difference == pytest.approx(conditions[s.name].set_difference)
         assert 50.0 < s["Q_out"].mean() < 150.0  # a pump flow of 3-9 L/min
+
+
+def test_plain_and_compressed_files_read_alike(tmp_path: Path) -> None:
+    text = "\n".join([HEADER, *ROWS]) + "\n"
+    (tmp_path / "a.csv").write_text(text)
+    (tmp_path / "b.csv.gz").write_bytes(gzip.compress(text.encode()))
+    plain, packed = load_folder(tmp_path)
+    assert (plain.name, packed.name) == ("a", "b")
+    assert np.array_equal(plain["Q_out"], packed["Q_out"])
+
+
+def test_a_broken_compressed_file_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "broken.csv.gz"
+    path.write_bytes(b"not gzip at all")
+    with pytest.raises(InputError) as error:
+        load_series(path)
+    assert error.value.source == str(path)
 
 
 def test_units_are_converted(tmp_path: Path) -> None:
@@ -65,7 +87,7 @@ def test_bad_series_names_file_and_line(tmp_path: Path, lines: list[str], where:
 
 
 def test_empty_folder_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(InputError, match=r"no \*\.csv"):
+    with pytest.raises(InputError, match=r"no \*\.csv or \*\.csv\.gz"):
         load_folder(tmp_path)
 
 

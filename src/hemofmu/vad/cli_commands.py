@@ -38,6 +38,7 @@ def cmd_identify_vad(args: argparse.Namespace) -> int:
     from hemofmu.vad.figures import write_figures
     from hemofmu.vad.identification_study import (
         comparison_table,
+        per_condition_table,
         per_series_table,
         run_identification_study,
     )
@@ -47,7 +48,8 @@ def cmd_identify_vad(args: argparse.Namespace) -> int:
     run = run_identification_study(Path(args.data) if args.data else None, out,
                                    models_root() if args.write else None)
     report = {k: v for k, v in run.items() if k not in ("flows", "series", "identified")}
-    table = comparison_table(report) + "\n\n" + per_series_table(report) + "\n"
+    table = "\n\n".join(t for t in (comparison_table(report), per_series_table(report),
+                                     per_condition_table(report)) if t) + "\n"
     write_outputs(out, {"identification.json": json_writer(report),
                         "comparison.md": lambda p: p.write_text(table)})
     write_figures(run, out)
@@ -58,10 +60,12 @@ def cmd_identify_vad(args: argparse.Namespace) -> int:
 
 
 def cmd_rig_data(args: argparse.Namespace) -> int:
-    """Regenerate the stored POLVAD rig series (CSV)."""
+    """Regenerate the stored POLVAD rig series (gzip CSV) and their conditions table."""
+    from hemofmu.vad.conditions import DESIGN
     from hemofmu.vad.rig import DATA, generate
 
-    for path in generate(Path(args.out) if args.out else DATA):
+    for path in generate(Path(args.out) if args.out else DATA,
+                         Path(args.design) if args.design else DESIGN, args.series):
         print(f"wrote {path}")
     return 0
 
@@ -82,4 +86,8 @@ def add_vad_commands(sub: argparse._SubParsersAction) -> None:
     ident.set_defaults(func=cmd_identify_vad)
     rig = sub.add_parser("rig-data", help="regenerate the simulated POLVAD rig series")
     rig.add_argument("--out", help="folder (default: the package's vad/data)")
+    rig.add_argument("--design", help="design file of the series' driver settings and loads "
+                     "(default: models/rigs/designs/polvad_conditions.toml)")
+    rig.add_argument("--series", nargs="+", metavar="NAME",
+                     help="only these series of the design")
     rig.set_defaults(func=cmd_rig_data)

@@ -1,6 +1,7 @@
 """Measured POLVAD series: the CSV format of the rig data and of a user's own measurements.
 
-One file per series. The first row names the columns with their units, `name [unit]`;
+One file per series, `NAME.csv` or gzip-compressed `NAME.csv.gz` (the stored rig data).
+The first row names the columns with their units, `name [unit]`;
 every further row is one sample. Required columns (any order, more are ignored):
 
 | column | meaning                                              | units accepted         |
@@ -21,7 +22,10 @@ missing column or an unknown unit is an InputError naming the file and the line.
 from __future__ import annotations
 
 import csv
+import gzip
+import io
 import math
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -118,42 +122,63 @@ def check_time(path: Path, t: np.ndarray, lines: list[int]) -> None:
                          f"differs from the sampling step {steps[0]:g} s (a gap or uneven step)")
 
 
+def series_name(path: Path) -> str:
+    """The series' name: its file name without `.csv` or `.csv.gz`."""
+    return path.name.removesuffix(".gz").removesuffix(".csv")
+
+
 def load_series(path: Path) -> Series:
     """Read and check one measured series (see the module docstring for the format)."""
     try:
-        with path.open(newline="") as handle:
-            reader = csv.reader(handle)
-            rows = [(reader.line_num, row) for row in reader
-                    if row and not row[0].lstrip().startswith("#")]
+        text = (gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz"
+                else path.read_text())
     except OSError as exc:
-        raise InputError(str(path), "-", f"cannot read: {exc.strerror}") from None
+        raise InputError(str(path), "-", f"cannot read: {exc.strerror or exc}") from None
+    except (EOFError, UnicodeDecodeError, zlib.error) as exc:
+        raise InputError(str(path), "-", f"not a gzip-compressed CSV text: {exc}") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    rows = [(reader.line_num, row) for row in reader
+            if row and not row[0].lstrip().startswith("#")]
     if not rows:
         raise InputError(str(path), "line 1", "empty file")
     header_line, header = rows[0]
     columns = parse_header(path, header, header_line)
     data = parse_rows(path, rows[1:], columns)
     check_time(path, data[:, 0], [line for line, _ in rows[1:]])
-    return Series(path.stem, data[:, 0], {name: data[:, j] for j, name in enumerate(COLUMNS)
-                                          if name != "t"})
+    return Series(series_name(path), data[:, 0],
+                  {name: data[:, j] for j, name in enumerate(COLUMNS) if name != "t"})
+
+
+def series_files(folder: Path) -> list[Path]:
+    """The `*.csv` and `*.csv.gz` series files of a folder, by series name."""
+    return sorted([*folder.glob("*.csv"), *folder.glob("*.csv.gz")], key=series_name)
 
 
 def load_folder(folder: Path) -> list[Series]:
-    """Every `*.csv` series of a folder, sorted by set pressure difference; all must share Δ."""
-    paths = sorted(folder.glob("*.csv"))
+    """Every series file of a folder (series_files), sorted by set pressure difference (then
+    by name); all must share Δ."""
+    paths = series_files(folder)
     if not paths:
-        raise InputError(str(folder), "-", "no *.csv series in the folder")
-    series = sorted((load_series(p) for p in paths), key=lambda s: s.set_difference)
-    for s in series[1:]:
-        if abs(s.step - series[0].step) > STEP_TOLERANCE * series[0].step:
-            raise InputError(str(folder / f"{s.name}.csv"), "-", f"sampling step "
-                             f"{s.step:g} s differs from {series[0].name}'s {series[0].step:g} s")
-    return series
+        raise InputError(str(folder), "-", "no *.csv or *.csv.gz series in the folder")
+    loaded = sorted(((load_series(p), p) for p in paths), key=lambda sp: sp[0].set_difference)
+    first = loaded[0][0]
+    for s, path in loaded[1:]:
+        if abs(s.step - first.step) > STEP_TOLERANCE * first.step:
+            raise InputError(str(path), "-", f"sampling step {s.step:g} s differs from "
+                             f"{first.name}'s {first.step:g} s")
+    return [s for s, _ in loaded]
 
 
 def write_series(path: Path, series: Series, comments: list[str]) -> None:
-    """Write a series in the format `load_series` reads (canonical units, comment lines)."""
+    """Write a series in the format `load_series` reads (canonical units, comment lines);
+    gzip-compressed (no time stamp, so the bytes depend on the data only) if `path` ends
+    in `.gz`."""
     lines = [f"# {text}" for text in comments]
     lines.append(",".join(f"{name} [{CANONICAL[name]}]" for name in COLUMNS))
     data = np.column_stack([series.t, *[series[name] for name in COLUMNS[1:]]])
     lines += [",".join(f"{v:.6g}" for v in row) for row in data]
-    path.write_text("\n".join(lines) + "\n")
+    text = "\n".join(lines) + "\n"
+    if path.suffix == ".gz":
+        path.write_bytes(gzip.compress(text.encode(), compresslevel=9, mtime=0))
+    else:
+        path.write_text(text)
