@@ -2,9 +2,12 @@
 series, split them, identify the fuzzy and single ARX models, run methods 1 and 2 on the
 same series, score every method by free run, write the unit files, table and figures.
 
-Split: the series sorted by set pressure difference; the lowest, the middle and the
-highest train (the paper's minimum, medium and maximum), the others verify. With fewer
-than four series there is nothing to verify on: an InputError.
+Split: by the folder's conditions table (hemofmu.vad.conditions; the stored rig data has
+one) each series' role: train, verify or held-out (a condition no training series has).
+A folder without one (a user's measurements): the series sorted by set pressure
+difference; the lowest, the middle and the highest train (the paper's minimum, medium and
+maximum), the others verify. With fewer than four series there is nothing to verify on: an
+InputError.
 """
 
 from __future__ import annotations
@@ -20,9 +23,10 @@ from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
+from hemofmu.vad.conditions import CONDITIONS_FILE, Condition, read_conditions
 from hemofmu.vad.fuzzy_unit import write_unit
 from hemofmu.vad.identify import Setup, free_run_on_series, identify, search_structure
-from hemofmu.vad.measurements import Series, load_folder
+from hemofmu.vad.measurements import Series, load_folder, series_files
 from hemofmu.vad.metrics import beat_period, scores
 from hemofmu.vad.physical import driver_setting, run_on_series
 from hemofmu.vad.rig import DATA
@@ -34,10 +38,29 @@ METHOD_LABELS = {
     "local": "method 3: fuzzy ARX, local LS per rule",
     "single": "single ARX (baseline)",
 }
+GROUPS = {"training": "train", "verification": "verif.", "held_out": "held-out"}
+CONDITION_FACTORS = {"BPM": "rate", "SYS": "systole", "load": "load"}
+
+
+def split_by_roles(series: list[Series], conditions: dict[str, Condition], source: str
+                   ) -> tuple[list[Series], list[Series], list[Series]]:
+    """(training, verification, held-out) by the conditions table's roles; every series
+    must have a row and every row a series."""
+    names = {s.name for s in series}
+    unlisted, missing = sorted(names - set(conditions)), sorted(set(conditions) - names)
+    if unlisted or missing:
+        raise InputError(source, "series", "series and conditions table differ: "
+                         f"no row for {unlisted or 'none'}, no file for {missing or 'none'}")
+    groups = tuple([s for s in series if conditions[s.name].role == role]
+                   for role in ("train", "verify", "held-out"))
+    if not groups[0] or not groups[1] + groups[2]:
+        raise InputError(source, "role", "need at least one train and one verify or "
+                         "held-out series")
+    return groups
 
 
 def split_series(series: list[Series], source: str) -> tuple[list[Series], list[Series]]:
-    """(training, verification) as the module docstring says."""
+    """(training, verification) without a conditions table, as the module docstring says."""
     if len(series) < 4:
         raise InputError(source, "-", f"{len(series)} series; need at least 4 (3 to train, "
                          "1 or more to verify)")
@@ -83,7 +106,10 @@ def run_identification_study(data: Path | None, out: Path, models: Path | None =
     started = time.perf_counter()
     folder = data or DATA
     series = load_folder(folder)
-    training, verification = split_series(series, str(folder))
+    conditions = read_conditions(folder)
+    training, verification, held_out = (
+        split_by_roles(series, conditions, str(folder / CONDITIONS_FILE)) if conditions
+        else (*split_series(series, str(folder)), []))
     setup, trials = (stored, []) if stored else search_structure(training)
     structure = setup.structure
     identified = identify(training, setup)
@@ -92,8 +118,11 @@ def run_identification_study(data: Path | None, out: Path, models: Path | None =
     flows.update(physical_flows(series))
     periods = {s.name: beat_period(s.t, s["P_pn"]) for s in series}
     report = {
-        "data": str(folder), "files": [f"{s.name}.csv" for s in series],
+        "data": str(folder), "files": [p.name for p in series_files(folder)],
         "training": [s.name for s in training], "verification": [s.name for s in verification],
+        "held_out": [s.name for s in held_out],
+        "conditions": {name: {"role": c.role, "load": c.load, **c.values}
+                       for name, c in conditions.items()},
         "sample_time_s": setup.factor * series[0].step, "factor": setup.factor,
         "structure": {"na": structure.na, "nb": structure.nb,
                       "delays": dict(zip(INPUTS, structure.delays, strict=True))},
@@ -126,13 +155,15 @@ def mean_scores(report: dict, method: str, group: str) -> dict[str, float]:
 
 def comparison_table(report: dict) -> str:
     """Markdown: every method's free-run fit, VAF, RMSE and stroke-volume error, mean over
-    training and over verification series."""
-    head = ("| method | train fit % | train VAF % | train RMSE ml/s | train SV err ml | "
-            "verif. fit % | verif. VAF % | verif. RMSE ml/s | verif. SV err ml |")
-    lines = [head, "|---" * 9 + "|"]
+    the training, the verification and (if any) the held-out series."""
+    groups = [group for group in GROUPS if report.get(group)]
+    head = "| method | " + " | ".join(
+        f"{GROUPS[g]} {what}" for g in groups
+        for what in ("fit %", "VAF %", "RMSE ml/s", "SV err ml")) + " |"
+    lines = [head, "|---" * (4 * len(groups) + 1) + "|"]
     for method, label in METHOD_LABELS.items():
         cells = []
-        for group in ("training", "verification"):
+        for group in groups:
             m = mean_scores(report, method, group)
             cells += [f"{m['fit_percent']:.1f}", f"{m['vaf_percent']:.1f}",
                       f"{m['rmse_ml_s']:.1f}", f"{m['stroke_volume_error_ml']:+.2f}"]
@@ -141,12 +172,48 @@ def comparison_table(report: dict) -> str:
 
 
 def per_series_table(report: dict) -> str:
-    """Markdown: free-run fit % of every method on every series."""
-    names = report["files"]
-    lines = ["| method | " + " | ".join(n.removesuffix(".csv") + (
-        " (train)" if n.removesuffix(".csv") in report["training"] else " (verif.)")
-        for n in names) + " |", "|---" * (len(names) + 1) + "|"]
-    for method, label in METHOD_LABELS.items():
-        fits = [report["scores"][method][n.removesuffix(".csv")]["fit_percent"] for n in names]
-        lines.append(f"| {label} | " + " | ".join(f"{f:.1f}" for f in fits) + " |")
+    """Markdown: free-run fit % of every method (columns) on every series (rows, training
+    first, then verification and held-out)."""
+    lines = ["| series | " + " | ".join(METHOD_LABELS) + " |",
+             "|---" * (len(METHOD_LABELS) + 1) + "|"]
+    for group, role in GROUPS.items():
+        for name in report.get(group, []):
+            fits = [report["scores"][method][name]["fit_percent"] for method in METHOD_LABELS]
+            lines.append(f"| {name} ({role}) | " + " | ".join(f"{f:.1f}" for f in fits) + " |")
+    return "\n".join(lines)
+
+
+def condition_label(condition: dict) -> str:
+    """A series' supply and load condition in words."""
+    return (f"{condition['BPM']:g} bpm, systole {condition['SYS']:g}, load {condition['load']} "
+            f"(R {condition['R_afterload']:g} mmHg*s/ml, C {condition['C_afterload']:g} "
+            f"ml/mmHg, preload {condition['P_preload']:g} mmHg)")
+
+
+def unseen_factors(condition: dict, trained: list[dict]) -> str:
+    """Which of the rate, the systole and the load of a condition no training series has."""
+    unseen = [word for key, word in CONDITION_FACTORS.items()
+              if all(t[key] != condition[key] for t in trained)]
+    return ", ".join(unseen) or "-"
+
+
+def per_condition_table(report: dict) -> str:
+    """Markdown: mean free-run fit % of every method per condition (rate, systole, load) of
+    the verification and held-out series, with what of it no training series has; "" when
+    the data have no conditions table."""
+    conditions = report.get("conditions")
+    if not conditions:
+        return ""
+    trained = [conditions[name] for name in report["training"]]
+    groups: dict[tuple[str, str], list[str]] = {}
+    for group in ("verification", "held_out"):
+        for name in report[group]:
+            groups.setdefault((GROUPS[group], condition_label(conditions[name])), []).append(name)
+    lines = ["| role | condition | not in training | series | " + " | ".join(METHOD_LABELS)
+             + " |", "|---" * (len(METHOD_LABELS) + 4) + "|"]
+    for (role, label), names in groups.items():
+        fits = [np.mean([report["scores"][m][n]["fit_percent"] for n in names])
+                for m in METHOD_LABELS]
+        lines.append(f"| {role} | {label} | {unseen_factors(conditions[names[0]], trained)} | "
+                     f"{', '.join(names)} | " + " | ".join(f"{f:.1f}" for f in fits) + " |")
     return "\n".join(lines)
