@@ -105,6 +105,20 @@ def parse_rows(path: Path, rows: list[tuple[int, list[str]]],
     return data
 
 
+def plain_rows(body: str, columns: dict[str, tuple[int, float]]) -> np.ndarray | None:
+    """Samples x COLUMNS in canonical units read at once (np.loadtxt) when the rows are
+    plain (no comment, quote or blank line) and every cell a finite number; else None, and
+    parse_rows reads them (and names a bad cell)."""
+    if not body.strip() or "#" in body or '"' in body or "\n\n" in "\n" + body.rstrip("\n"):
+        return None
+    try:
+        data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2,
+                          usecols=[columns[name][0] for name in COLUMNS])
+    except (ValueError, IndexError):
+        return None
+    return data * [columns[name][1] for name in COLUMNS] if np.all(np.isfinite(data)) else None
+
+
 def check_time(path: Path, t: np.ndarray, lines: list[int]) -> None:
     """Strictly increasing time with a constant step; else the first bad line is named."""
     if len(t) < 3:
@@ -127,24 +141,40 @@ def series_name(path: Path) -> str:
     return path.name.removesuffix(".gz").removesuffix(".csv")
 
 
-def load_series(path: Path) -> Series:
-    """Read and check one measured series (see the module docstring for the format)."""
+def read_text(path: Path) -> str:
+    """The text of a series file, decompressed if it ends in `.gz`."""
     try:
-        text = (gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz"
+        return (gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz"
                 else path.read_text())
     except OSError as exc:
         raise InputError(str(path), "-", f"cannot read: {exc.strerror or exc}") from None
     except (EOFError, UnicodeDecodeError, zlib.error) as exc:
         raise InputError(str(path), "-", f"not a gzip-compressed CSV text: {exc}") from None
-    reader = csv.reader(io.StringIO(text, newline=""))
-    rows = [(reader.line_num, row) for row in reader
-            if row and not row[0].lstrip().startswith("#")]
-    if not rows:
-        raise InputError(str(path), "line 1", "empty file")
-    header_line, header = rows[0]
+
+
+def split_header(path: Path, text: str) -> tuple[int, list[str], str]:
+    """(line number, cells) of the header, the first line that is neither blank nor a
+    comment, and the text after it."""
+    handle = io.StringIO(text)
+    for number, line in enumerate(handle, 1):
+        if line.strip() and not line.lstrip().startswith("#"):
+            return number, next(csv.reader([line])), handle.read()
+    raise InputError(str(path), "line 1", "empty file")
+
+
+def load_series(path: Path) -> Series:
+    """Read and check one measured series (see the module docstring for the format)."""
+    header_line, header, body = split_header(path, read_text(path))
     columns = parse_header(path, header, header_line)
-    data = parse_rows(path, rows[1:], columns)
-    check_time(path, data[:, 0], [line for line, _ in rows[1:]])
+    data = plain_rows(body, columns)
+    if data is None:
+        reader = csv.reader(io.StringIO(body))
+        rows = [(header_line + reader.line_num, row) for row in reader
+                if row and not row[0].lstrip().startswith("#")]
+        data, lines = parse_rows(path, rows, columns), [line for line, _ in rows]
+    else:
+        lines = list(range(header_line + 1, header_line + 1 + len(data)))
+    check_time(path, data[:, 0], lines)
     return Series(series_name(path), data[:, 0],
                   {name: data[:, j] for j, name in enumerate(COLUMNS) if name != "t"})
 
