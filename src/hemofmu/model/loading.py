@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
@@ -10,16 +11,31 @@ import numpy as np
 
 from hemofmu.errors import InputError
 from hemofmu.model.dae import Dae
-from hemofmu.model.netlist import load_netlist
+from hemofmu.model.netlist import Netlist, load_netlist
 from hemofmu.model.network import flatten
 from hemofmu.model.parameters import check_entry, check_value, load_parameter_files, resolve_values
 from hemofmu.model.scenarios import SCENARIOS, Event, Scenario, load_scenario
 
 
-@lru_cache(maxsize=32)  # more than the netlists under models/ (13), so none is flattened twice
+@dataclass(frozen=True)
+class _ParsedNetlist:
+    """A parsed netlist keyed by its content (what it resolves to, not where it lies)."""
+
+    content: str
+    netlist: Netlist = field(compare=False, hash=False)
+
+
+@lru_cache(maxsize=32)  # more than the netlists under models/ (13)
+def _flattened(parsed: _ParsedNetlist) -> Dae:
+    return flatten(parsed.netlist)
+
+
 def dae_of_netlist(path: Path) -> Dae:
-    """Flatten a netlist file (cached: the DAE is frozen)."""
-    return flatten(load_netlist(path))
+    """Flatten a netlist file. The DAE is frozen and depends only on what the file and its
+    bases and templates resolve to, so a netlist is flattened once per content: a copy of
+    models/ elsewhere (a test's, a user's) reuses it. A netlist that fails is not cached."""
+    netlist = load_netlist(path)
+    return _flattened(_ParsedNetlist(repr(dataclasses.replace(netlist, source="")), netlist))
 
 
 @dataclass(frozen=True)
