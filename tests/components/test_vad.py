@@ -186,6 +186,7 @@ def test_no_pressure_spike_at_the_end_stops(tmp_path: Path) -> None:
     assert data[:, 0].min() > -75.0 - 25.0 and data[:, 0].max() < 200.0 + 25.0
 
 
+@pytest.mark.slow  # builds and runs two FMUs; the fast tier's budget
 def test_pump_unit_fmu_and_coupling(tmp_path: Path) -> None:
     pump = build_fmu(scenario_spec(load_model("polvad", folder=UNITS)), tmp_path / "pump.fmu")
     circulation = build_fmu(scenario_spec(load_model("lhf_vad_ports", folder=UNITS)),

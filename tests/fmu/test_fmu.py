@@ -56,6 +56,7 @@ def test_validate_fmu_finds_no_problems(fmus: dict[str, Path]) -> None:
         assert validate_fmu(str(path)) == []
 
 
+@pytest.mark.slow  # builds and runs two FMUs; the fast tier's budget
 def test_cs_only_and_me_only_builds_validate(tmp_path: Path) -> None:
     model = load_model("normal")
     for kind in ("cs", "me"):
