@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from hemofmu.demo.fig5 import fig5
 from hemofmu.demo.morris import DEMO_INDEX, morris_demo, morris_markdown
 from hemofmu.demo.pump_control import control_markdown, plot_pump_control, pump_control_study
 from hemofmu.demo.vad_identification import identification_section
+from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.files import write_outputs
@@ -26,6 +28,19 @@ from hemofmu.studies.sensitivity_output import (
 from hemofmu.vad.elastance_fit import fit_and_validate, plot_fit
 
 FIG2_SCENARIOS = ("normal", "lhf", "lvad")
+
+
+def _build_kernel(name: str) -> None:
+    kernel_fmu(load_model(name))
+
+
+def prebuild_kernels(names: list[str]) -> None:
+    """Compile the kernel of every netlist the scenarios use, two netlists at a time in
+    worker processes (each build also compiles its own C files side by side), so a cold
+    cache costs the demo less wall time; a warm cache makes this a few file checks."""
+    first_of_netlist = {load_model(name).scenario.netlist: name for name in reversed(names)}
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        list(pool.map(_build_kernel, first_of_netlist.values()))
 
 
 def index_table(runs: dict[str, Run]) -> str:
@@ -57,6 +72,7 @@ def build_report(out: Path) -> Path:
     """Simulate every scenario into out/SCENARIO/ and write out/report.md with figures."""
     step = stages("demo", 8)
     step("every scenario to periodic steady state (compiled kernels)")
+    prebuild_kernels(scenario_names())
     runs = {name: run_scenario(name) for name in bar(scenario_names(), desc="scenarios",
                                                      unit="scenario")}
     for name, run in runs.items():
