@@ -10,10 +10,10 @@ from pathlib import Path
 
 from fmpy.fmi1 import FMICallException
 
-from hemofmu import progress
 from hemofmu.codegen.build import BuildError
 from hemofmu.errors import InputError
 from hemofmu.model.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
+from hemofmu.output import progress
 from hemofmu.solve.catalogue import CLI_TABLE, shown_in
 from hemofmu.solve.reference import SimulationError
 from hemofmu.studies.cli_commands import add_study_commands

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 from distributed import Client
 
-from hemofmu import progress
 from hemofmu.cli import main
+from hemofmu.output import progress
 from hemofmu.studies import engine
 
 RANGES = '[relative]\nrange = 0.2\nnames = ["HR", "Emax_lv", "blood_volume"]\n'

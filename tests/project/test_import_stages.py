@@ -2,8 +2,8 @@
 
     components -> model -> solve, codegen -> output -> fmu -> run -> studies, vad -> demo -> cli
 
-Stages on one level (solve and codegen; studies and vad) may import each other; `errors`,
-`progress` and the package root (`hemofmu.__version__`) are importable by all. Every
+Stages on one level (solve and codegen; studies and vad) may import each other; `errors` and
+the package root (`hemofmu.__version__`) are importable by all. Every
 module's imports are read with `ast`, those inside functions and `if TYPE_CHECKING:`
 included, so a late import cannot hide a dependency back up the stages.
 """
@@ -20,9 +20,8 @@ STAGES = {
     "components": 0, "model": 1, "solve": 2, "codegen": 2, "output": 3, "fmu": 4, "run": 5,
     "studies": 6, "vad": 6, "demo": 7, "cli": 8,
 }
-# the package root, errors.py and progress.py (stderr progress bars, on main since the run
-# stage): importable by every stage; they import nothing of hemofmu
-FOR_ALL = {"", "errors", "progress"}
+# the package root and errors.py: importable by every stage; they import nothing of hemofmu
+FOR_ALL = {"", "errors"}
 
 
 def stage_of(module: str) -> str:

@@ -27,7 +27,7 @@ from hemofmu.fmu.pump_controller import ControllerSettings, DriverSetting, PumpC
 from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.output.plots import finish
-from hemofmu.progress import bar
+from hemofmu.output.progress import bar
 
 SCENARIO = "lvad"
 FAILING = DriverSetting(bpm=95.0, sys=0.55, p_min=-40.0)

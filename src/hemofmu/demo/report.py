@@ -14,7 +14,7 @@ from hemofmu.model import load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.files import write_outputs
 from hemofmu.output.plots import plot_atrial_kick, plot_fig2, plot_panels, plot_pv_loops
-from hemofmu.progress import bar, stages
+from hemofmu.output.progress import bar, stages
 from hemofmu.run.scenario import Run, run_scenario
 from hemofmu.run.writing import write_run
 from hemofmu.solve.catalogue import REPORT, shown_in

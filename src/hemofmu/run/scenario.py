@@ -8,7 +8,7 @@ from pathlib import Path
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.fmu.run_fmu import run_fmu
 from hemofmu.model import Model, load_model
-from hemofmu.progress import bar as progress_bar
+from hemofmu.output.progress import bar as progress_bar
 from hemofmu.run.method import RunMethod
 from hemofmu.run.settings import parse_settings
 from hemofmu.solve.experiment import Experiment

@@ -32,7 +32,7 @@ from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import Model, load_model
-from hemofmu.progress import Interrupted, bar, stage
+from hemofmu.output.progress import Interrupted, bar, stage
 from hemofmu.studies.sample_run import run_sample
 
 CHUNKS = "chunks"

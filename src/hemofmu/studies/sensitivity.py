@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from hemofmu import progress
 from hemofmu.model import Model
 from hemofmu.model.dae import Dae
+from hemofmu.output import progress
 from hemofmu.solve.event_sensitivity import Sensitivities
 from hemofmu.solve.experiment import Experiment
 from hemofmu.solve.reference import State

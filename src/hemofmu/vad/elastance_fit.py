@@ -34,7 +34,7 @@ from hemofmu.fmu.kernel_fmu import scenario_spec
 from hemofmu.model import load_model
 from hemofmu.model.dae import Dae
 from hemofmu.model.scenarios import UNITS
-from hemofmu.progress import stage
+from hemofmu.output.progress import stage
 from hemofmu.solve.periodic import whole_beat_starts
 
 MOCK_LOOP = {"P_in": 15.0, "P_out": 80.0}  # mmHg: left atrium and aorta of the mock loop

@@ -43,7 +43,7 @@ from hemofmu.components.fuzzy_arx import (
     regressor,
     step_function,
 )
-from hemofmu.progress import bar, stage
+from hemofmu.output.progress import bar, stage
 from hemofmu.vad.measurements import Series
 from hemofmu.vad.metrics import fit_percent
 

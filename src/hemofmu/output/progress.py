@@ -5,9 +5,8 @@ logger; the CLI shows them on stderr (`hemofmu: ...`) unless --quiet. Bars are t
 only when stderr is a terminal (tqdm's own test) and never under --quiet: a pipe or a CI log
 gets the few stage lines and no bar updates. Nothing here changes a result.
 
-A top-level module beside errors.py (it imports only the standard library and tqdm), so every
-stage that runs long (fmu, studies, vad, demo) and the CLI may import it without importing
-each other against the stage order.
+In the output stage (it imports only the standard library and tqdm), before every stage that
+runs long (run, studies, vad, demo) and the CLI.
 """
 
 from __future__ import annotations
