@@ -44,7 +44,7 @@ def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) ->
         circulation.set("Q_vad_inlet", -q_in)
         circulation.set("Q_vad_outlet", q_out)
         times.append(circulation.time)
-        rows.append(np.concatenate([circulation.get(circulation.outputs),
+        rows.append(np.concatenate([circulation.get_outputs(),
                                     pump.get(pump_outputs)]))
         if k < round(duration / step):
             circulation.step_to((k + 1) * step)
@@ -60,11 +60,11 @@ def run_coupled(fmus: Fmus, duration: float, step: float, common_period: int) ->
 def run_monolithic(fmus: Fmus, duration: float, step: float, common_period: int) -> Result:
     """The closed-loop LVAD FMU stepped on the same grid."""
     runner = FmuInstance(fmus.monolithic, "monolithic")
-    times, rows = [0.0], [runner.get(runner.outputs)]
+    times, rows = [0.0], [runner.get_outputs()]
     for k in range(1, round(duration / step) + 1):
         runner.step_to(k * step)
         times.append(runner.time)
-        rows.append(runner.get(runner.outputs))
+        rows.append(runner.get_outputs())
     runner.close()
     return recorded_result(np.array(times), np.array(rows), runner.outputs, runner.units,
                            common_period)

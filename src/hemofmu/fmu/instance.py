@@ -64,6 +64,7 @@ class FmuInstance:
         self.units = {v.name: v.unit or "" for v in self.description.modelVariables}
         self.outputs = [v.name for v in self.description.modelVariables
                         if v.causality == "output"]  # in value-reference order
+        self._output_vrs = [self.vr[n] for n in self.outputs]
         self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.folder,
                                modelIdentifier=self.description.coSimulation.modelIdentifier,
                                instanceName=instance)
@@ -89,6 +90,10 @@ class FmuInstance:
     def get(self, names: list[str]) -> np.ndarray:
         """Current values of the named variables."""
         return np.array(self.slave.getReal([self.vr[n] for n in names]))
+
+    def get_outputs(self) -> np.ndarray:
+        """Current values of every output, in the order of `outputs`."""
+        return np.array(self.slave.getReal(self._output_vrs))
 
     def set(self, name: str, value: float) -> None:
         """Set one variable (tunable parameter or input)."""
