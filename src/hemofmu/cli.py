@@ -162,7 +162,7 @@ def cmd_lock_references(args: argparse.Namespace) -> int:
     from hemofmu.output.locked import (
         TABLE_PAGE,
         load_locked,
-        readme_table,
+        measured_table,
         replace_between_markers,
         write_locked,
     )
@@ -178,7 +178,7 @@ def cmd_lock_references(args: argparse.Namespace) -> int:
                             "reference (CasADi IDAS, rtol 1e-9, events located)")
         print(f"wrote {path}")
     page = models_root().parent / TABLE_PAGE
-    page.write_text(replace_between_markers(page.read_text(), readme_table(load_locked(folder))))
+    page.write_text(replace_between_markers(page.read_text(), measured_table(load_locked(folder))))
     print(f"updated {page}")
     return 0
 

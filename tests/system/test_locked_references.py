@@ -10,13 +10,13 @@ import pytest
 
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.output.locked import (
-    README_BEGIN,
-    README_END,
+    TABLE_BEGIN,
+    TABLE_END,
     TABLE_PAGE,
     load_locked,
     locked_entries,
+    measured_table,
     mismatches,
-    readme_table,
 )
 from hemofmu.run.scenario import Run, run_scenario
 
@@ -72,7 +72,7 @@ def test_a_deviation_beyond_the_tolerance_is_reported() -> None:
                                                              "periodic_steady_state: missing"]
 
 
-def test_readme_table_is_rendered_from_the_locked_files() -> None:
+def test_the_measured_table_is_rendered_from_the_locked_files() -> None:
     text = (ROOT / TABLE_PAGE).read_text()
-    block = text[text.index(README_BEGIN) + len(README_BEGIN):text.index(README_END)]
-    assert block.strip() == readme_table(LOCKED).strip()
+    block = text[text.index(TABLE_BEGIN) + len(TABLE_BEGIN):text.index(TABLE_END)]
+    assert block.strip() == measured_table(LOCKED).strip()

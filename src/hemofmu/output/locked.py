@@ -19,8 +19,9 @@ from pathlib import Path
 from hemofmu.solve.catalogue import INDICES, LOCK_RTOL, index_record
 
 NOT_LOCKED = frozenset(r.key for r in INDICES if not r.locked)
-# the README's compact rows: (label, catalogue keys joined by '/', decimals)
-README_ROWS = (
+# the measured table's compact rows (docs/measured.md): (label, catalogue keys joined by '/',
+# decimals)
+TABLE_ROWS = (
     ("cardiac output (native), L/min", "cardiac_output_l_min", 2),
     ("total systemic flow, L/min", "total_systemic_flow_l_min", 2),
     ("aortic systolic / diastolic, mmHg", "aortic_systolic_mmhg/aortic_diastolic_mmhg", 1),
@@ -38,11 +39,11 @@ README_ROWS = (
     ("pump beats with full fill / full empty",
      "vad_full_fill_beat_fraction/vad_full_empty_beat_fraction", 2),
 )
-README_COLUMNS = ("normal", "lhf", "rhf", "cso", "lvad", "lvad_co", "lvad_counter", "lvad_apex",
+TABLE_COLUMNS = ("normal", "lhf", "rhf", "cso", "lvad", "lvad_co", "lvad_counter", "lvad_apex",
                   "rvad", "bivad")
 TABLE_PAGE = "docs/measured.md"  # the page holding the table, relative to the checkout
-README_BEGIN = "<!-- locked-indices:begin (hemofmu lock-references) -->"
-README_END = "<!-- locked-indices:end -->"
+TABLE_BEGIN = "<!-- locked-indices:begin (hemofmu lock-references) -->"
+TABLE_END = "<!-- locked-indices:end -->"
 
 
 def locked_entries(summary: dict) -> dict[str, dict]:
@@ -93,8 +94,8 @@ def mismatches(summary: dict, locked: dict) -> list[str]:
     return problems
 
 
-def readme_table(locked: dict[str, dict], rows: tuple[tuple[str, str, int], ...] = README_ROWS,
-                 columns: tuple[str, ...] = README_COLUMNS) -> str:
+def measured_table(locked: dict[str, dict], rows: tuple[tuple[str, str, int], ...] = TABLE_ROWS,
+                 columns: tuple[str, ...] = TABLE_COLUMNS) -> str:
     """A Markdown table of locked indices: (label, key, decimals) per row, a scenario per
     column; a key joined by '/' shows several indices in one cell."""
     lines = ["| index | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
@@ -110,6 +111,6 @@ def readme_table(locked: dict[str, dict], rows: tuple[tuple[str, str, int], ...]
 
 
 def replace_between_markers(text: str, block: str) -> str:
-    """`text` with the part between README_BEGIN and README_END replaced by `block`."""
-    start, end = text.index(README_BEGIN) + len(README_BEGIN), text.index(README_END)
+    """`text` with the part between TABLE_BEGIN and TABLE_END replaced by `block`."""
+    start, end = text.index(TABLE_BEGIN) + len(TABLE_BEGIN), text.index(TABLE_END)
     return text[:start] + "\n" + block + "\n" + text[end:]
