@@ -84,6 +84,24 @@ def test_cannula_valve_open_closed_and_guards() -> None:
     assert valve(guard, open=0.0, **values) == pytest.approx(30.0)  # opens at dP > 0
     assert valve(guard, open=1.0, **{**values, "room": -0.1}) < 0  # closes at the end stop
     assert valve(guard, open=0.0, **{**values, "room": -0.1}) < 0  # stays shut while full
+    reverse = {**values, "q": -10 * Q_EPS}
+    assert valve(guard, open=0.0, **reverse) < 0  # shut until the reverse flow has died out
+
+
+def test_cannula_valve_has_a_consistent_mode_in_every_state() -> None:
+    """Open is consistent while its guard is >= 0, closed while its guard is <= 0; in every
+    state at least one of them is, so the mode iteration always settles (input noise at a
+    communication point can put any pressure drop beside any flow)."""
+    valve = Evaluated(CannulaValve)
+    guard = valve.scope.guards[0]
+    for q in (-1.0, -10 * Q_EPS, -Q_EPS, 0.0, Q_EPS, 1.0):
+        for drop in (-5.0, -1e-9, 0.0, 1e-9, 5.0):
+            for room in (-0.1, 0.0, 0.1):
+                values = {"R": 0.04, "L": 0.03, "B": 1e-4, "inlet_p": drop, "q": q,
+                          "room": room}
+                stays_open = valve(guard, open=1.0, **values) >= 0.0
+                stays_closed = valve(guard, open=0.0, **values) <= 0.0
+                assert stays_open or stays_closed, (q, drop, room)
 
 
 def test_membrane_end_stops_and_isothermal_air() -> None:

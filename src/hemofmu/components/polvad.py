@@ -32,7 +32,11 @@ Cannula + tilting-disc valve (inertia element instead of an ideal diode):
 The valve closes when Q turns negative and opens when dP turns positive (hysteresis). It
 also closes when the chamber reaches the end stop on its side (full fill for the inflow
 valve, full empty for the outflow valve) and stays closed until there is room again: the
-blood column stops with the membrane instead of hammering the stop.
+blood column stops with the membrane instead of hammering the stop. A closed valve also
+waits until its residual reverse flow has died out (Q >= -Q_EPS) before it opens, so that
+every state has a consistent mode: with the opening guard on dP alone, a reverse flow
+below -Q_EPS under a forward dP (an input that steps at a communication point just after
+a closing) is inconsistent both open and closed, and the mode iteration finds no mode.
 """
 
 from __future__ import annotations
@@ -247,8 +251,9 @@ class CannulaValve(OnePort):
         drop = inlet.p - outlet.p
         accelerate = (drop - p["R"] * flow - p["B"] * flow * ca.fabs(flow)) / p["L"]
         c.der(flow, ca.if_else(is_open > 0.5, accelerate, -flow / TAU_CLOSE))
-        c.guard(is_open, ca.if_else(is_open > 0.5, ca.fmin(flow + Q_EPS, room),
-                                    ca.fmin(drop, room)))
+        no_reverse_flow = flow + Q_EPS
+        c.guard(is_open, ca.if_else(is_open > 0.5, ca.fmin(no_reverse_flow, room),
+                                    ca.fmin(ca.fmin(drop, room), no_reverse_flow)))
         c.residual(inlet.q - flow)
         c.signal_out("open", is_open)
         c.signal_out("flow", flow)

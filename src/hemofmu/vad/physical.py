@@ -5,9 +5,10 @@ Each unit's driver runs on its own clock, so it is put in phase with the rig's d
 first: the unit runs SETTLE_BEATS beats on the series' mean pressures, its driver-pressure
 rise through mid-range is located in its last beat, and it runs on, still on the mean
 pressures, until its driver phase matches the measured one at the first sample; from then
-on the measured P_in and P_out, smoothed over SMOOTHING samples (a centred moving
-average: the unit's valves switch on pressure differences, and sample-to-sample noise at
-a closed valve can leave no consistent valve mode), are set at every sample and Q_out read.
+on the measured P_in and P_out are set as they come (raw, noise and all) at every sample
+and Q_out read. The cannula valves' guards give every state a consistent mode
+(hemofmu.components.polvad), so a noisy input step at a communication point cannot leave
+the units without one.
 """
 
 from __future__ import annotations
@@ -22,14 +23,6 @@ from hemofmu.vad.measurements import Series
 from hemofmu.vad.metrics import beat_period, rises
 
 SETTLE_BEATS = 6
-SMOOTHING = 5  # samples
-
-
-def smoothed(signal: np.ndarray) -> np.ndarray:
-    """Centred moving average over SMOOTHING samples (the ends averaged over fewer)."""
-    window = np.ones(SMOOTHING)
-    return (np.convolve(signal, window, mode="same")
-            / np.convolve(np.ones_like(signal), window, mode="same"))
 
 
 @dataclass(frozen=True)
@@ -62,6 +55,13 @@ def run_on_series(fmu: Path, series: Series, setting: MeasuredDriverSetting,
                   parameters: dict[str, float]) -> np.ndarray:
     """Q_out (ml/s) of a pump unit's FMU (its `parameters` by FMI name) driven by the
     measured P_in, P_out, in phase with the measured driver (module docstring)."""
+    return record_on_series(fmu, series, setting, parameters, ["Q_out"])[:, 0]
+
+
+def record_on_series(fmu: Path, series: Series, setting: MeasuredDriverSetting,
+                     parameters: dict[str, float], names: list[str]) -> np.ndarray:
+    """The named FMU variables (one row per sample, read after the sample's inputs are set)
+    of a pump unit driven by the measured P_in, P_out as run_on_series does."""
     step, period = series.step, 60.0 / setting.rate
     middle = 0.5 * (setting.p_max + setting.p_min)
     means = {"P_in": float(series["P_in"].mean()), "P_out": float(series["P_out"].mean())}
@@ -79,13 +79,12 @@ def run_on_series(fmu: Path, series: Series, setting: MeasuredDriverSetting,
         start = SETTLE_BEATS * period + (model_rise - measured_rise) % period
         start += period * (start <= runner.time)
         runner.step_to(start)
-        flow = np.empty(len(series.t))
-        p_in, p_out = smoothed(series["P_in"]), smoothed(series["P_out"])
+        rows = np.empty((len(series.t), len(names)))
         for k in range(len(series.t)):
-            runner.set("P_in", float(p_in[k]))
-            runner.set("P_out", float(p_out[k]))
-            flow[k] = runner.get(["Q_out"])[0]
+            runner.set("P_in", float(series["P_in"][k]))
+            runner.set("P_out", float(series["P_out"][k]))
+            rows[k] = runner.get(names)
             runner.step_to(start + (k + 1) * step)
     finally:
         runner.close()
-    return flow
+    return rows
