@@ -21,6 +21,9 @@ from hemofmu.vad.measurements import Series
 UNIT = "polvad_fuzzy"
 NETLIST = "polvad_fuzzy_open_loop"
 PARAMETERS = "POLVAD_fuzzy"
+ESTIMATES = {"global": "global least squares", "local": "local least squares",
+             "single": "least squares", "global_oe": "output error from least squares",
+             "single_oe": "output error from least squares"}
 SET_UNITS = {"q_backward": "ml/s", "q_forward": "ml/s", "dP_low": "mmHg",
              "dP_medium": "mmHg", "dP_high": "mmHg"}
 
@@ -65,7 +68,7 @@ def parameter_text(model: ArxModel, sample_time: float, provenance: list[str],
                    facts: dict) -> str:
     """models/parameters/POLVAD_fuzzy.toml: every coefficient with its unit; `provenance`
     (data files, orders, delays, metrics) as the header, `facts` as [identification]."""
-    source = "hemofmu identify-vad (" + model.method + " least squares); see the header"
+    source = f"hemofmu identify-vad ({ESTIMATES.get(model.method, model.method)}); see the header"
     units = {**SET_UNITS, **{f"R{r}.{name}": unit for r in range(len(RULES))
                              for name, unit in model.structure.coefficients}}
     lines = [f"# {line}" for line in provenance]
@@ -73,7 +76,9 @@ def parameter_text(model: ArxModel, sample_time: float, provenance: list[str],
               f'sample_time = {{ value = {sample_time!r}, unit = "s", source = "the '
               'model\'s sampling step (the search\'s, block means of the data)" }']
     for name, value in parameter_values(model).items():
-        what = "fuzzy set" if name in SET_PARAMETERS else source
+        what = ("fuzzy set" + (" (moved by the output-error fit within bounds)"
+                               if model.method.endswith("_oe") else "")
+                if name in SET_PARAMETERS else source)
         lines.append(f'"{name}" = {{ value = {value!r}, unit = "{units[name]}", '
                      f'source = "{what}" }}')
     return "\n".join([*lines, "", *identification_table(facts)]) + "\n"

@@ -24,6 +24,7 @@ from hemofmu.vad.fuzzy_unit import write_unit
 from hemofmu.vad.identify import Setup, free_run_on_series, identify, search_structure
 from hemofmu.vad.measurements import Series, load_folder
 from hemofmu.vad.metrics import beat_period, scores
+from hemofmu.vad.output_error import output_error_models
 from hemofmu.vad.physical import driver_setting, run_on_series
 from hemofmu.vad.rig import DATA
 
@@ -33,7 +34,10 @@ METHOD_LABELS = {
     "global": "method 3: fuzzy ARX, global LS (paper)",
     "local": "method 3: fuzzy ARX, local LS per rule",
     "single": "single ARX (baseline)",
+    "global_oe": "method 3: fuzzy ARX, output error (free-run fit, CasADi gradients)",
+    "single_oe": "single ARX, output error (baseline)",
 }
+UNIT_METHOD = "global_oe"  # the estimate written as the unit
 
 
 def split_series(series: list[Series], source: str) -> tuple[list[Series], list[Series]]:
@@ -60,7 +64,7 @@ def physical_flows(series: list[Series]) -> dict[str, dict[str, np.ndarray]]:
 
 def provenance(folder: Path, report: dict) -> list[str]:
     """Header lines of the parameter file: data, split, structure, verification metrics."""
-    fuzzy = report["scores"]["global"]
+    fuzzy = report["scores"][UNIT_METHOD]
     where = "the stored rig data (hemofmu/vad/data)" if folder == DATA else str(folder)
     lines = [f"The POLVAD's fuzzy ARX model (method 3), identified by `hemofmu identify-vad` "
              f"from {where}: {', '.join(report['files'])}",
@@ -69,7 +73,9 @@ def provenance(folder: Path, report: dict) -> list[str]:
              f"orders na = {report['structure']['na']}, nb = {report['structure']['nb']}; "
              f"delays (samples) {report['structure']['delays']}; ridge {report['ridge']:g}; "
              f"sample time {report['sample_time_s']:g} s (block means of {report['factor']} "
-             "data samples)"]
+             "data samples)",
+             f"unit: {METHOD_LABELS[UNIT_METHOD]}, ridge {report['output_error']['final']['ridge']}"
+             " (chosen on the held-back parts of the training series)"]
     lines += [f"free-run {name}: fit {v['fit_percent']:.1f} %, VAF {v['vaf_percent']:.1f} %, "
               f"RMSE {v['rmse_ml_s']:.1f} ml/s" for name, v in fuzzy.items()]
     return lines
@@ -87,6 +93,8 @@ def run_identification_study(data: Path | None, out: Path, models: Path | None =
     setup, trials = (stored, []) if stored else search_structure(training)
     structure = setup.structure
     identified = identify(training, setup)
+    output_error, oe_facts = output_error_models(training, identified)
+    identified.update(output_error)
     flows = {method: {s.name: free_run_on_series(model, s) for s in series}
              for method, model in identified.items()}
     flows.update(physical_flows(series))
@@ -97,7 +105,7 @@ def run_identification_study(data: Path | None, out: Path, models: Path | None =
         "sample_time_s": setup.factor * series[0].step, "factor": setup.factor,
         "structure": {"na": structure.na, "nb": structure.nb,
                       "delays": dict(zip(INPUTS, structure.delays, strict=True))},
-        "ridge": setup.ridge, "search": trials,
+        "ridge": setup.ridge, "search": trials, "output_error": oe_facts,
         "scores": {method: {s.name: scores(s.t, s["Q_out"], flows[method][s.name],
                                            periods[s.name]) for s in series}
                    for method in METHOD_LABELS},
@@ -109,10 +117,10 @@ def run_identification_study(data: Path | None, out: Path, models: Path | None =
                                           "ridge")}
     facts["structure"] = {"na": structure.na, "nb": structure.nb,
                           **{f"delay_{k}": v for k, v in report["structure"]["delays"].items()}}
-    facts["verification_fit_percent"] = {name: round(report["scores"]["global"][name][
+    facts["verification_fit_percent"] = {name: round(report["scores"][UNIT_METHOD][name][
         "fit_percent"], 2) for name in report["verification"]}
     report["unit_files"] = [str(p) for p in write_unit(
-        target, identified["global"], report["sample_time_s"], provenance(folder, report),
+        target, identified[UNIT_METHOD], report["sample_time_s"], provenance(folder, report),
         facts)]
     report["seconds"] = time.perf_counter() - started
     return {**report, "flows": flows, "series": series, "identified": identified}
