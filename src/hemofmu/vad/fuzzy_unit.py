@@ -76,7 +76,7 @@ def parameter_text(model: ArxModel, sample_time: float, provenance: list[str],
               f'sample_time = {{ value = {sample_time!r}, unit = "s", source = "the '
               'model\'s sampling step (the search\'s, block means of the data)" }']
     for name, value in parameter_values(model).items():
-        what = ("fuzzy set" + (" (moved by the output-error fit within bounds)"
+        what = ("fuzzy set" + (" (output-error fit, within bounds)"
                                if model.method.endswith("_oe") else "")
                 if name in SET_PARAMETERS else source)
         lines.append(f'"{name}" = {{ value = {value!r}, unit = "{units[name]}", '

@@ -51,9 +51,9 @@ from hemofmu.vad.identify import (
 from hemofmu.vad.measurements import Series
 from hemofmu.vad.metrics import fit_percent
 
-OE_RIDGES = (0.0, 1e-3, 1e-2, 1e-1, 1.0)
+OE_RIDGES = (0.0, 1e-4, 1e-3, 1e-2, 1e-1)
 MAX_EVALUATIONS = 60  # Gauss-Newton iterations (Jacobian evaluations) per fit
-Q_BOUNDS = {"q_backward": (-60.0, -1.0), "q_forward": (2.0, 120.0)}  # ml/s
+Q_BOUNDS = {"q_backward": (-60.0, -1.0), "q_forward": (2.0, 400.0)}  # ml/s
 DP_SHARE = 0.45  # a ΔP centre moves at most this share of the spacing of the training levels
 
 
@@ -238,10 +238,12 @@ def fit_both(training: list[Series], least_squares_models: dict[str, ArxModel],
 
 @threadpool_limits.wrap(limits=1)
 def output_error_models(training: list[Series], least_squares_models: dict[str, ArxModel],
-                        ridges: tuple[float, ...] = OE_RIDGES
+                        ridges: tuple[float, ...] = OE_RIDGES,
+                        validation: list[Series] | None = None
                         ) -> tuple[dict[str, ArxModel], dict]:
     """The module docstring's procedure: ridge chosen on the held-back parts of the
-    training series, then refitted on the whole series from the parts' fits. Without a
+    training series (and on the whole `validation` series, if a data design holds some
+    apart for this), then refitted on the whole series from the parts' fits. Without a
     stable fuzzy fit the fuzzy model is the single output-error model on every rule."""
     stage(f"identify: output-error fits ({len(ridges)} ridges on the estimation parts, "
           "then the chosen one on the whole training series)")
@@ -251,7 +253,7 @@ def output_error_models(training: list[Series], least_squares_models: dict[str, 
     parts_ls = {m: estimate([(s, slice(None)) for s in first], model.structure, model.sets,
                             m, 0.0, model.factor) for m in ("global", "local", "single")}
     part_models, part_facts = fit_both([a for a, _ in halves], parts_ls, ridges,
-                                       validation=[b for _, b in halves])
+                                       validation=[b for _, b in halves] + (validation or []))
     chosen = () if part_facts["ridge"] is None else (part_facts["ridge"],)
     models, facts = fit_both(training, least_squares_models, chosen, starts=part_models)
     return models, {"selection": part_facts, "final": facts}
