@@ -12,6 +12,7 @@ from fmpy.fmi1 import FMICallException
 
 from hemofmu.codegen.build import BuildError
 from hemofmu.errors import InputError
+from hemofmu.fmu.ssp_cli import add_ssp_commands
 from hemofmu.model.scenarios import SCENARIOS, UNITS, load_scenario, scenario_names
 from hemofmu.output import progress
 from hemofmu.realtime.cli_commands import add_realtime_commands
@@ -245,6 +246,7 @@ def parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=cmd_demo)
     add_vad_commands(sub)
     add_realtime_commands(sub)
+    add_ssp_commands(sub)
     add_study_commands(sub)
     for command in sub.choices.values():
         command.add_argument("--quiet", action="store_true",
