@@ -47,6 +47,7 @@ nav:
   - User guide:
       - Scenarios and models as data: guide/scenarios.md
       - The FMU and FMI masters: guide/fmu.md
+      - Coupled systems as SSP packages: guide/ssp.md
       - Studies: guide/studies.md
       - Driver-side sensors and bench plants: guide/driver-sensors.md
       - POLVAD identification and control: guide/polvad.md
