@@ -17,8 +17,13 @@ from pyssp_standard import SSP, SSV
 
 from hemofmu.cli import main
 from hemofmu.errors import InputError
-from hemofmu.fmu.coupling import Fmus, run_coupled
-from hemofmu.fmu.ssp_masters import ecos_unavailable, run_ecos, run_fmpy_ssp, run_libcosim
+from hemofmu.fmu.ssp_masters import (
+    ecos_unavailable,
+    run_couple_lvad,
+    run_ecos,
+    run_fmpy_ssp,
+    run_libcosim,
+)
 from hemofmu.fmu.ssp_package import build_ssp, component_fmu, read_connections
 from hemofmu.fmu.ssp_systems import (
     CORONARY_NORMAL,
@@ -112,14 +117,6 @@ def test_build_ssp_command_names_a_bad_system(capsys: pytest.CaptureFixture[str]
     assert "build-ssp: nope: no such system" in capsys.readouterr().err
 
 
-def couple_lvad(steps: int, probes: list[tuple[str, str]]) -> np.ndarray:
-    """Rows at t_1 ... t_steps of the master of cosim/couple_lvad.py on the package's FMUs."""
-    circulation, pump = (component_fmu(c)[0] for c in LVAD_TWO_FMU.components)
-    # run_coupled steps only the two unit FMUs; the monolithic one is for compare()
-    result = run_coupled(Fmus(circulation, pump, monolithic=circulation), steps * STEP, STEP, 1)
-    return np.column_stack([result[name][1:] for _component, name in probes])
-
-
 def test_a_missing_ecos_is_said_in_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "ecospy", None)  # import ecospy now fails
     reason = ecos_unavailable()
@@ -136,7 +133,7 @@ def require_ecos() -> None:
 @pytest.fixture(scope="module")
 def reference() -> np.ndarray:
     """couple_lvad's pressures and flows over FAST_STEPS."""
-    return couple_lvad(FAST_STEPS, PRESSURES + FLOWS)
+    return run_couple_lvad(STEP, FAST_STEPS, PRESSURES + FLOWS)
 
 
 def test_libcosim_runs_the_lvad_package_as_couple_lvad(lvad_ssp: Path,
@@ -186,7 +183,7 @@ def test_fmpy_ssp_runs_the_package_without_the_transformation(lvad_ssp: Path,
 @pytest.mark.slow  # 10 s in each tool and in couple_lvad's master (about 25 s here)
 def test_ten_seconds_of_the_lvad_package_agree(lvad_ssp: Path) -> None:
     require_ecos()
-    ours = couple_lvad(SLOW_STEPS, PRESSURES)
+    ours = run_couple_lvad(STEP, SLOW_STEPS, PRESSURES)
     for theirs in (run_libcosim(lvad_ssp, STEP, SLOW_STEPS, PRESSURES),
                    run_ecos(lvad_ssp, STEP, SLOW_STEPS, PRESSURES, LVAD_TWO_FMU.name)):
         assert np.abs(theirs - ours).max() < PRESSURE_AGREEMENT

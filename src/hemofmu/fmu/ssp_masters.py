@@ -19,6 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hemofmu.fmu.coupling import Fmus, run_coupled
+from hemofmu.fmu.ssp_package import component_fmu
+from hemofmu.fmu.ssp_systems import LVAD_TWO_FMU
+
 Probe = tuple[str, str]  # (component, variable)
 NANOSECONDS = 1e9  # libcosim counts time in integer nanoseconds
 
@@ -82,3 +86,12 @@ def run_fmpy_ssp(ssp: Path, step: float, steps: int, probes: list[Probe]) -> np.
 
     result = simulate_ssp(str(ssp), stop_time=(steps - 0.5) * step, step_size=step)
     return np.column_stack([result[f"{c}.{v}"] for c, v in probes])
+
+
+def run_couple_lvad(step: float, steps: int, probes: list[Probe]) -> np.ndarray:
+    """The same rows from the master of cosim/couple_lvad.py (fmu/coupling.run_coupled) on
+    the LVAD package's own FMUs, with their start values (the units' parameters)."""
+    circulation, pump = (component_fmu(c)[0] for c in LVAD_TWO_FMU.components)
+    # run_coupled steps only the two unit FMUs; the monolithic one is for coupling.compare
+    result = run_coupled(Fmus(circulation, pump, monolithic=circulation), steps * step, step, 1)
+    return np.column_stack([result[name][1:] for _component, name in probes])
