@@ -18,6 +18,7 @@ from pyssp_standard import SSP, SSV
 from hemofmu.cli import main
 from hemofmu.errors import InputError
 from hemofmu.fmu.ssp_masters import (
+    Probe,
     ecos_unavailable,
     run_couple_lvad,
     run_ecos,
@@ -151,22 +152,30 @@ def test_ecos_runs_the_lvad_package_as_couple_lvad(lvad_ssp: Path,
     assert np.abs(theirs - reference)[:, len(PRESSURES):].max() < 1e-5  # ml/s
 
 
-def with_pump_rate(package: Path, out: Path, bpm: float) -> Path:
-    """A copy of the package whose pump.ssv sets BPM (pyssp-standard edits it)."""
+def with_values(package: Path, out: Path, values: dict[Probe, float]) -> Path:
+    """A copy of the package whose .ssv files set `values` (pyssp-standard edits them)."""
     out.write_bytes(package.read_bytes())
     with SSP(out, mode="a") as copy:
         copy.mark_changed()
-        with SSV(copy.ssp_resource_path / "pump.ssv", mode="a") as ssv:
-            (rate,) = [p for p in ssv.parameters if p["name"] == "BPM"]
-            rate["type_value"].parameter["value"] = repr(bpm)
+        for (component, name), value in values.items():
+            with SSV(copy.ssp_resource_path / f"{component}.ssv", mode="a") as ssv:
+                (parameter,) = [p for p in ssv.parameters if p["name"] == name]
+                parameter["type_value"].parameter["value"] = repr(value)
     return out
 
 
 def test_both_tools_apply_the_parameter_bindings(lvad_ssp: Path, tmp_path: Path) -> None:
-    edited = with_pump_rate(lvad_ssp, tmp_path / "edited.ssp", 60.0)
-    assert run_libcosim(edited, STEP, 1, [("pump", "BPM")])[0, 0] == 60.0
+    # a tunable parameter and a fixed one (set before initialization only)
+    values = {("pump", "BPM"): 60.0, ("circulation", "blood_volume"): 5500.0}
+    edited = with_values(lvad_ssp, tmp_path / "edited.ssp", values)
+    probes = [*values, ("circulation", "V_total")]
+    runs = {"libcosim": run_libcosim(edited, STEP, 1, probes)}
+    if ecos_unavailable() is None:
+        runs["ecos"] = run_ecos(edited, STEP, 1, probes, LVAD_TWO_FMU.name)
+    for tool, row in runs.items():
+        assert list(row[0, :2]) == list(values.values()), tool
+        assert row[0, 2] == pytest.approx(5500.0, abs=0.1), tool  # the circulation's blood
     require_ecos()
-    assert run_ecos(edited, STEP, 1, [("pump", "BPM")], LVAD_TWO_FMU.name)[0, 0] == 60.0
 
 
 def test_fmpy_ssp_runs_the_package_without_the_transformation(lvad_ssp: Path,
