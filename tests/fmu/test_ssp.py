@@ -25,7 +25,7 @@ from hemofmu.fmu.ssp_masters import (
     run_fmpy_ssp,
     run_libcosim,
 )
-from hemofmu.fmu.ssp_package import build_ssp, component_fmu, read_connections
+from hemofmu.fmu.ssp_package import build_ssp, component_fmu, read_connections, si_unit
 from hemofmu.fmu.ssp_systems import (
     CORONARY_NORMAL,
     LVAD_TWO_FMU,
@@ -106,6 +106,12 @@ def test_unknown_system_and_bad_links_are_named() -> None:
                         (SspConnection(("pump", "P_la"), ("pump", "P_in")),))
     with pytest.raises(InputError, match=r"pump.P_la: not an output of polvad"):
         build_ssp(missing, Path("unused.ssp"))
+
+
+def test_a_unit_without_si_definition_is_named() -> None:
+    with pytest.raises(InputError, match="furlongs/fortnight-ish: unit has no SI definition"):
+        si_unit("furlongs/fortnight-ish")
+    assert si_unit("mmHg").base_unit.factor == pytest.approx(133.322387415)
 
 
 def test_fmi3_components_wait_for_the_fmi3_export() -> None:

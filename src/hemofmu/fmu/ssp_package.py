@@ -82,8 +82,12 @@ def component_fmu(component: SspComponent) -> tuple[Path, tuple[FmiVariable, ...
 
 
 def si_unit(name: str) -> Unit:
-    """An SSP unit definition: the SI base-unit exponents and factor of a model unit."""
-    base = {} if name == "1" else generate_base_unit(name)
+    """An SSP unit definition: the SI base-unit exponents and factor of a model unit (pint
+    parses it, through pyssp-standard)."""
+    try:
+        base = {} if name == "1" else generate_base_unit(name)
+    except Exception as error:  # pint raises its own parse and lookup errors
+        raise InputError("build-ssp", name, f"unit has no SI definition: {error}") from error
     return Unit(name, base_unit=BaseUnit(base))
 
 
@@ -151,7 +155,7 @@ def experiment(system: SspSystem) -> DefaultExperiment:
 
 
 def build_ssp(system: SspSystem, out: Path) -> Path:
-    """Write the SSP package of `system` to `out` (written only when complete)."""
+    """Write the SSP package of `system` to `out` (copied there once it is complete)."""
     fmus = {c.name: component_fmu(c) for c in system.components}
     tables = {name: table for name, (_fmu, table) in fmus.items()}
     check_links(system, tables)
