@@ -19,6 +19,7 @@ from hemofmu.solve.catalogue import CLI_TABLE, shown_in
 from hemofmu.solve.reference import SimulationError
 from hemofmu.studies.cli_commands import add_study_commands
 from hemofmu.vad.cli_commands import add_vad_commands
+from hemofmu.web.cli_commands import add_web_commands
 
 
 def format_table(summary: dict) -> str:
@@ -246,6 +247,7 @@ def parser() -> argparse.ArgumentParser:
     add_vad_commands(sub)
     add_realtime_commands(sub)
     add_study_commands(sub)
+    add_web_commands(sub)
     for command in sub.choices.values():
         command.add_argument("--quiet", action="store_true",
                              help="no progress on stderr (stage lines, bars)")

@@ -1,6 +1,6 @@
 """Imports go one way through the stages: no module imports from a later stage.
 
-    components -> model -> solve, codegen -> output -> fmu -> run, realtime -> studies, vad
+    components -> model -> solve, codegen -> output -> fmu -> run, realtime, web -> studies, vad
     -> demo -> cli
 
 Stages on one level (solve and codegen; run and realtime; studies and vad) may import each
@@ -19,7 +19,7 @@ import hemofmu
 PACKAGE = Path(hemofmu.__file__).parent
 STAGES = {
     "components": 0, "model": 1, "solve": 2, "codegen": 2, "output": 3, "fmu": 4, "run": 5,
-    "realtime": 5, "studies": 6, "vad": 6, "demo": 7, "cli": 8,
+    "realtime": 5, "web": 5, "studies": 6, "vad": 6, "demo": 7, "cli": 8,
 }
 # the package root and errors.py: importable by every stage; they import nothing of hemofmu
 FOR_ALL = {"", "errors"}

@@ -4,6 +4,7 @@
  * back is checked (magic, sizes, finite values) before anything changes.
  */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 

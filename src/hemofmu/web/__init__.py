@@ -1,0 +1,1 @@
+"""The model in a browser: the FMU's C compiled to WebAssembly, its JavaScript API, the page."""
