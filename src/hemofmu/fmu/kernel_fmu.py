@@ -12,11 +12,17 @@ from hemofmu.model import Model
 FMI_TYPE_CHOICES = {"cs": ("cs",), "me": ("me",), "both": ("cs", "me")}
 
 
+def kernel_spec(model: Model, fmi_types: tuple[str, ...] = ("cs",)) -> FmuSpec:
+    """The FmuSpec of a model's netlist kernel (identifier hemofmu_<netlist name>): what the
+    cached FMU and the browser's WebAssembly module (hemofmu.web) are built from."""
+    netlist = model.scenario.netlist.stem
+    return FmuSpec(model.dae, model.parameters, f"hemofmu_{netlist}",
+                   f"hemofmu kernel of netlist {netlist}", fmi_types)
+
+
 def kernel_fmu(model: Model, fmi_types: tuple[str, ...] = ("cs",)) -> Path:
     """The cached FMU of a model's netlist (identifier hemofmu_<netlist name>), built once."""
-    netlist = model.scenario.netlist.stem
-    return cached_fmu(FmuSpec(model.dae, model.parameters, f"hemofmu_{netlist}",
-                              f"hemofmu kernel of netlist {netlist}", fmi_types))
+    return cached_fmu(kernel_spec(model, fmi_types))
 
 
 def scenario_spec(model: Model, fmi_type: str = "both") -> FmuSpec:

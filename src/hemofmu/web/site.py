@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hemofmu.codegen.build import FmuSpec
+from hemofmu.fmu.kernel_fmu import kernel_spec
 from hemofmu.model import Model, load_model
 from hemofmu.model.scenarios import scenario_names
 from hemofmu.web.build import cached_module
@@ -32,14 +33,6 @@ class SiteModule:
 
     spec: FmuSpec
     scenarios: tuple[str, ...]
-
-
-def kernel_spec(model: Model) -> FmuSpec:
-    """The co-simulation FmuSpec of a model's netlist, as fmu.kernel_fmu builds the native
-    kernel (identifier hemofmu_<netlist>): the module and the FMU share their sources."""
-    netlist = model.scenario.netlist.stem
-    return FmuSpec(model.dae, model.parameters, f"hemofmu_{netlist}",
-                   f"hemofmu kernel of netlist {netlist}", ("cs",))
 
 
 def site_modules(models: list[Model]) -> list[SiteModule]:

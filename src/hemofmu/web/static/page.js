@@ -220,9 +220,16 @@ window.hemofmu = {
   ready: null,
   load: (name) => { $("scenario").value = name; return load(name); },
   pause: async () => { state.running = false; $("toggle").textContent = "Run"; await ask("pause"); },
+  run: async (speed) => {
+    if (speed !== undefined) $("speed").value = speed;
+    state.running = true;
+    $("toggle").textContent = "Pause";
+    await ask("run", { speed: speedValue() });
+  },
   simulate: (duration, interval, names) => ask("simulate", { duration, interval, names }),
   csv: () => ask("csv"),
   beat: () => state.beat,
+  scenario: () => (state.scenario ? state.scenario.name : null),
   status: () => $("status").textContent,
   time: () => state.time,
   frameTime,
