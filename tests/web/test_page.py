@@ -30,10 +30,8 @@ AGREEMENT = 100 * SETTINGS["solver.tolerance"].start
 
 
 @pytest.fixture(scope="module")
-def page(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Page]:
-    folder = tmp_path_factory.mktemp("site")
-    write_site(["normal", "lvad"], folder)
-    with open_page(folder) as opened:
+def page(site: Path) -> Iterator[Page]:
+    with open_page(site) as opened:
         yield opened
 
 

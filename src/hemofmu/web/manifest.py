@@ -62,7 +62,7 @@ def scenario_record(model: Model, identifier: str) -> dict:
     return {"name": scenario.name, "description": scenario.description, "module": identifier,
             "duration": scenario.duration, "values": parameter_values(model), "events": events,
             "controls": control_names(dae), "panels": dae.plots, "pv_loop": list(PV_LOOP),
-            "beat_outputs": [y for y in dae.y_names if MONITOR in dae.aliases.get(y, "")]}
+            "beat_outputs": [y for y in dae.y_names if MONITOR in y]}
 
 
 def page_computes(record: IndexRecord, dae: Dae) -> bool:

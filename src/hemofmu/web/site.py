@@ -20,6 +20,7 @@ from hemofmu.codegen.build import FmuSpec
 from hemofmu.fmu.kernel_fmu import kernel_spec
 from hemofmu.model import Model, load_model
 from hemofmu.model.scenarios import scenario_names
+from hemofmu.solve.catalogue import HEART_PHASE
 from hemofmu.web.build import cached_module
 from hemofmu.web.manifest import index_records, module_table, scenario_record
 
@@ -62,7 +63,7 @@ def write_site(names: list[str], out: Path) -> list[Path]:
             json.dumps(module_table(module.spec), indent=1))
         written.append(target)
     site = {"scenarios": [scenario_record(m, kernel_spec(m).identifier) for m in models],
-            "indices": index_records([m.dae for m in models])}
+            "indices": index_records([m.dae for m in models]), "heart_phase": HEART_PHASE}
     (out / MANIFEST).write_text(json.dumps(site, indent=1))
     for asset in sorted(STATIC.iterdir()):
         shutil.copy(asset, out / asset.name)

@@ -2,12 +2,11 @@
  * hemofmu.solve.catalogue): a smooth statistic is factor * (integral over the beat of the
  * signals' sum, or of 1 without signals) / T^power, as the record's (factor, power) says;
  * the others are named (maximum, minimum, ejection fraction). Beats are found as the
- * Python side finds them: where the heart's phase passes a whole number.
+ * Python side finds them: where the heart's phase (site.json "heart_phase") passes a whole
+ * number.
  */
 "use strict";
 (function (root) {
-  const HEART_PHASE = "phi_heart";
-
   function trapezoid(t, v) {
     let sum = 0;
     for (let k = 1; k < t.length; k++) sum += 0.5 * (v[k] + v[k - 1]) * (t[k] - t[k - 1]);
@@ -46,10 +45,10 @@
 
   /** Collects samples and, at each beat's end, the indices of the beat just completed. */
   class BeatIndices {
-    constructor(records, names) {
+    constructor(records, names, phase) {
       this.records = records.filter((r) => r.signals.every((s) => names.includes(s)));
       this.columns = this.records.map((r) => r.signals.map((s) => names.indexOf(s)));
-      this.phase = names.indexOf(HEART_PHASE);
+      this.phase = names.indexOf(phase);
       this.reset();
     }
 
@@ -79,7 +78,7 @@
     }
   }
 
-  const api = { BeatIndices, statistic, format, HEART_PHASE };
+  const api = { BeatIndices, statistic, format };
   Object.assign(root, api);
   if (typeof module !== "undefined" && module.exports) module.exports = api;
 })(typeof self !== "undefined" ? self : globalThis);

@@ -38,10 +38,10 @@ async function load({ scenario: name, changes = {} }) {
   const scenarioRun = new ScenarioRun(model, scenario);
   scenarioRun.start(changes, first);
   const plotted = Object.values(scenario.panels).flatMap((p) => Object.values(p).flat());
-  const names = [...new Set([HEART_PHASE, ...plotted, ...scenario.pv_loop,
+  const names = [...new Set([site.heart_phase, ...plotted, ...scenario.pv_loop,
     ...site.indices.flatMap((r) => r.signals), ...scenario.beat_outputs])]
     .filter((n) => model.byName.has(n));
-  run = { scenario, model, scenarioRun, names, beats: new BeatIndices(site.indices, names),
+  run = { scenario, model, scenarioRun, names, beats: new BeatIndices(site.indices, names, site.heart_phase),
     changes: { ...changes } };
   recorded = { t: [], rows: [] };
   pending = { t: [], rows: [] };
