@@ -51,6 +51,7 @@ nav:
       - Driver-side sensors and bench plants: guide/driver-sensors.md
       - POLVAD identification and control: guide/polvad.md
       - Hybrid mode in real time: guide/realtime.md
+      - The model in a browser: guide/web.md
   - Numerics:
       - The co-simulation solver: numerics/solver.md
       - Error control: numerics/error-control.md
@@ -74,6 +75,7 @@ nav:
       - fmu: reference/fmu.md
       - run: reference/run.md
       - realtime: reference/realtime.md
+      - web: reference/web.md
       - studies: reference/studies.md
       - vad: reference/vad.md
       - demo: reference/demo.md

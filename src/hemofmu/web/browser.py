@@ -1,7 +1,8 @@
 """The page in a real browser: a static server in a thread and headless Chromium (selenium).
 
-For the browser tests, the frame-time benchmark and the docs' screenshot. Needs selenium (the
-dev extra) and Debian's chromium and chromium-driver (`.ci/run` installs them when missing).
+For the browser tests, the frame-time benchmark and the docs' screenshot
+(`python -m hemofmu.web.browser DIR SCENARIO SECONDS PNG`). Needs selenium (the dev extra)
+and Debian's chromium and chromium-driver (`.ci/run` installs them when missing).
 """
 
 from __future__ import annotations
@@ -9,14 +10,16 @@ from __future__ import annotations
 import functools
 import http.server
 import shutil
+import sys
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 CHROMIUM = ("/usr/bin/chromium", "/usr/bin/chromedriver")
-CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1400,1000")
+CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1400,1100")
 SCRIPT_TIMEOUT = 300  # s for one call of the page's API
 
 
@@ -80,6 +83,10 @@ class Page:
             raise RuntimeError(f"window.hemofmu.{method}: {answer['error']}")
         return answer["value"]
 
+    def screenshot(self, path: Path) -> None:
+        """Save the window as PNG."""
+        self.driver.save_screenshot(str(path))
+
     def errors(self) -> list[str]:
         """The browser console's SEVERE messages since the last call."""
         return [entry["message"] for entry in self.driver.get_log("browser")
@@ -99,3 +106,18 @@ def open_page(folder: Path) -> Iterator[Page]:
             yield page
         finally:
             page.close()
+
+
+def main(argv: list[str]) -> None:
+    """DIR SCENARIO SECONDS PNG: open DIR's page, run SCENARIO in real time for SECONDS s,
+    save the window to PNG (the docs' screenshot)."""
+    folder, scenario, seconds, png = argv
+    with open_page(Path(folder)) as page:
+        page.call("load", scenario)
+        page.call("run", "1")
+        time.sleep(float(seconds))
+        page.screenshot(Path(png))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
