@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
+from hemofmu.cli import main
 from hemofmu.codegen.build import fmu_table
 from hemofmu.fmu.kernel_fmu import kernel_spec
 from hemofmu.model import load_model
@@ -58,3 +60,11 @@ def test_scenarios_of_one_netlist_share_one_module() -> None:
     # the module's cache key: the FMU's sources but the parameter values
     assert module_digest(kernel_spec(models[0])) == module_digest(kernel_spec(models[1]))
     assert module_digest(kernel_spec(models[0])) != module_digest(kernel_spec(models[2]))
+
+
+def test_an_unknown_scenario_is_refused_before_anything_is_written(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "site"
+    assert main(["web", "normal", "no_such_scenario", "--out", str(out)]) == 2
+    assert "no_such_scenario" in capsys.readouterr().err
+    assert not out.exists()

@@ -141,3 +141,35 @@ def test_every_scenario_runs_in_the_page_with_its_events(tmp_path: Path) -> None
             for event in events:  # the scenario's timed events, applied by the page
                 assert rows[-1, watched.index(event["name"])] == event["value"], name
         assert not page.errors()
+
+
+def test_a_blood_volume_change_restarts_the_run_and_says_so(page: Page) -> None:
+    page.call("load", "normal")
+    page.call("run", "fast")
+    time.sleep(1.0)
+    assert page.call("time") > 1.0
+    field = page.driver.find_element("id", "set-blood_volume")
+    page.driver.execute_script("arguments[0].value = '5400';"
+                               "arguments[0].dispatchEvent(new Event('change'))", field)
+    for _ in range(50):
+        if "restarted" in page.call("status"):
+            break
+        time.sleep(0.05)
+    assert "blood_volume = 5400 ml: the run restarted from 0 s" in page.call("status")
+    page.call("pause")
+    assert page.call("simulate", 0.01, 0.01, ["V_total"])["rows"][0][0] == \
+        pytest.approx(5400.0, rel=1e-9)
+
+
+def test_the_csv_download_holds_the_recorded_run(page: Page) -> None:
+    loaded = page.call("load", "lvad")
+    page.call("run", "fast")
+    time.sleep(1.0)
+    page.call("pause")
+    answer = page.call("csv")
+    header, *rows = answer["text"].splitlines()
+    assert answer["name"] == "lvad.csv"
+    assert header.split(",") == ["time", *loaded["names"]]
+    times = [float(row.split(",")[0]) for row in rows]
+    assert len(rows) > 100 and times[0] == 0.0
+    assert np.allclose(np.diff(times), 0.005)
