@@ -31,13 +31,14 @@ EXPORTS = ("hm_web_new", "hm_web_free", "hm_web_message", "hm_web_clear_message"
            "hm_web_start", "hm_web_reset", "hm_web_set", "hm_web_set_many",
            "hm_web_get_many", "hm_web_step", "hm_web_save", "hm_web_restore",
            "hm_web_free_state", "malloc", "free")
-# -O3 as the FMU's -O2 (clang's -O3 adds little; the LU stays at the FMU's -O1 speed by
-# the same flags for every file: one emcc call). ALLOW_MEMORY_GROWTH: FMU states are
-# allocated on demand.
-EMCC_FLAGS = ("-O3", "-std=c99", "-D_DEFAULT_SOURCE", "-DCASADI_SYMBOL_EXPORT=",
-              "-sMODULARIZE=1", "-sSINGLE_FILE=1", "-sALLOW_MEMORY_GROWTH=1",
+# -O3 for every file (one emcc call): 0.24 s per 60 s of `normal` in node against -O2's
+# 0.29 s (best of 3, measured here); -msimd128 (0.31 s) and -flto (0.28-0.33 s) were no
+# faster. ALLOW_MEMORY_GROWTH: FMU states are allocated on demand.
+COMPILE_FLAGS = ("-O3", "-std=c99", "-D_DEFAULT_SOURCE", "-DCASADI_SYMBOL_EXPORT=")
+LINK_FLAGS = ("-O3", "-sMODULARIZE=1", "-sSINGLE_FILE=1", "-sALLOW_MEMORY_GROWTH=1",
               "-sFILESYSTEM=0", "-sENVIRONMENT=web,worker,node",
               "-sEXPORTED_RUNTIME_METHODS=UTF8ToString")
+EMCC_FLAGS = (*COMPILE_FLAGS, *LINK_FLAGS)
 # Debian's emcc runs its JavaScript optimiser with node, which finds acorn only here
 NODE_PATH = "/usr/share/nodejs"
 
@@ -70,6 +71,22 @@ def module_digest(spec: FmuSpec) -> str:
     return digest.hexdigest()
 
 
+def emcc_objects(sources: Path) -> list[Path]:
+    """Compile every C file of `sources` to an object file, each in an emcc of its own,
+    side by side (as codegen.build.compile_shared does with gcc)."""
+    files = sorted(sources.glob("*.c"))
+    compilers = [subprocess.Popen(["emcc", *COMPILE_FLAGS, f"-I{sources}", "-c", str(path),
+                                   "-o", str(path.with_suffix(".o"))],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                  env=emcc_environment())
+                 for path in files]
+    failures = [stderr for compiler in compilers
+                for _, stderr in [compiler.communicate()] if compiler.returncode != 0]
+    if failures:
+        raise BuildError("emcc failed:\n" + "\n".join(failures))
+    return [path.with_suffix(".o") for path in files]
+
+
 def compile_module(spec: FmuSpec, target: Path) -> Path:
     """Generate the FMU's C sources and compile them with the shim into `target` (.js)."""
     with tempfile.TemporaryDirectory(prefix="hemofmu-web-") as scratch:
@@ -77,14 +94,13 @@ def compile_module(spec: FmuSpec, target: Path) -> Path:
         write_sources(spec, sources)
         shutil.copy(SHIM, sources / SHIM.name)
         partial = sources / target.name
-        command = ["emcc", *EMCC_FLAGS, f"-sEXPORT_NAME={spec.identifier}",
+        command = ["emcc", *LINK_FLAGS, f"-sEXPORT_NAME={spec.identifier}",
                    "-sEXPORTED_FUNCTIONS=" + ",".join(f"_{name}" for name in EXPORTS),
-                   f"-I{sources}", *sorted(str(p) for p in sources.glob("*.c")),
-                   "-o", str(partial)]
-        compiled = subprocess.run(command, capture_output=True, text=True, check=False,
-                                  env=emcc_environment())
-        if compiled.returncode != 0:
-            raise BuildError(f"emcc failed for {spec.identifier}:\n{compiled.stderr}")
+                   *map(str, emcc_objects(sources)), "-o", str(partial)]
+        linked = subprocess.run(command, capture_output=True, text=True, check=False,
+                                env=emcc_environment())
+        if linked.returncode != 0:
+            raise BuildError(f"emcc failed to link {spec.identifier}:\n{linked.stderr}")
         target.parent.mkdir(parents=True, exist_ok=True)
         # a whole file or none: processes building the same module each rename their own
         with tempfile.NamedTemporaryFile(dir=target.parent, prefix=f"{target.name}.",

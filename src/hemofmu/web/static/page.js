@@ -40,8 +40,9 @@ worker.onmessage = ({ data }) => {
     showBeat();
   } else if (data.type === "failed") {
     state.running = false;
+    state.failed = true;
     $("toggle").textContent = "Run";
-    report(`The model stopped at ${data.time.toFixed(3)} s: ${data.error}. Change a setting or pick a scenario to start again.`);
+    report(`The model stopped at ${data.time.toFixed(3)} s: ${data.error}. Press Run to start the scenario again from 0 s.`);
   }
 };
 
@@ -161,7 +162,7 @@ async function load(name) {
   await ask("pause");
   const answer = await ask("load", { scenario: name });
   Object.assign(state, { names: answer.names, units: answer.units, controls: answer.controls,
-    indices: answer.indices, scenario: answer.scenario, beat: null, rate: null });
+    indices: answer.indices, scenario: answer.scenario, beat: null, rate: null, failed: false });
   state.window.clear(); state.loop.clear();
   $("description").textContent = answer.scenario.description +
     (answer.scenario.events.length ? ` Timed events: ${answer.scenario.events.map((e) => `${e.name} = ${e.value} at ${e.time} s`).join("; ")}.` : "");
@@ -208,7 +209,8 @@ async function main() {
   $("toggle").addEventListener("click", async () => {
     state.running = !state.running;
     $("toggle").textContent = state.running ? "Pause" : "Run";
-    await ask(state.running ? "run" : "pause", { speed: speedValue() });
+    if (state.failed) await load(picker.value);  // a failed instance starts again from 0 s
+    else await ask(state.running ? "run" : "pause", { speed: speedValue() });
   });
   $("download").addEventListener("click", async () => { const { text, name } = await ask("csv"); download(text, name); });
   await load(picker.value);
