@@ -37,7 +37,7 @@ worker.onmessage = ({ data }) => {
     state.time = last;
   } else if (data.type === "beat") {
     state.beat = data.beat;
-    showBeat();
+    state.beatShown = false;  // the table is redrawn at the next animation frame
   } else if (data.type === "failed") {
     state.running = false;
     state.failed = true;
@@ -184,6 +184,7 @@ function frame() {
   const [x, y] = state.scenario ? state.scenario.pv_loop : [];
   if (column(x) >= 0 && column(y) >= 0) drawLoop($("pv"), state.loop, column(x), column(y), [unitOf(x), unitOf(y)]);
   $("time").textContent = state.time.toFixed(2);
+  if (!state.beatShown) { showBeat(); state.beatShown = true; }
   state.frames.push(performance.now() - began);
   if (state.frames.length > 120) state.frames.shift();
   if (state.frames.length % 30 === 0) $("frame").textContent = frameTime().toFixed(2);

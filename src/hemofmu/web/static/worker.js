@@ -9,6 +9,7 @@ importScripts("model.js", "indices.js");
 
 const SAMPLE = 0.005;  // s between recorded samples (the waveforms' and the indices' grid)
 const BUDGET = 12;     // ms of stepping before the worker posts and yields
+const KEPT = 60000;    // samples kept for the CSV: the last 300 s (memory stays bounded)
 let site = null;
 let tables = {};
 let models = {};       // one instance per module, reused by the scenarios on it
@@ -59,6 +60,10 @@ function record() {
   const row = Array.from(run.model.getMany(run.names));
   const time = run.model.time;
   recorded.t.push(time); recorded.rows.push(row);
+  if (recorded.t.length > KEPT * 1.1) {
+    recorded.t.splice(0, recorded.t.length - KEPT);
+    recorded.rows.splice(0, recorded.rows.length - KEPT);
+  }
   pending.t.push(time); pending.rows.push(row);
   const beat = run.beats.add(time, row);
   if (beat) postMessage({ type: "beat", beat });
