@@ -125,7 +125,7 @@ function buildSettings() {
     label.title = control.description;
     const slider = document.createElement("input");
     const [low, high] = sliderRange(control);
-    Object.assign(slider, { type: "range", min: low, max: high, step: (high - low) / 500,
+    Object.assign(slider, { type: "range", min: low, max: high, step: "any",
       value: control.value });
     slider.setAttribute("aria-label", `${control.name} slider`);
     const number = document.createElement("input");
