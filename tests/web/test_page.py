@@ -85,8 +85,9 @@ def beat_period_after(page: Page, heart_rate: str) -> float:
 
 def test_the_heart_rate_control_changes_the_beat_period(page: Page) -> None:
     page.call("load", "normal")
-    assert beat_period_after(page, "100") == pytest.approx(0.6, abs=0.006)
-    assert beat_period_after(page, "60") == pytest.approx(1.0, abs=0.006)
+    # the page lands a sample on each beat's end: the period is exact
+    assert beat_period_after(page, "100") == pytest.approx(0.6, abs=1e-9)
+    assert beat_period_after(page, "70") == pytest.approx(60 / 70, abs=1e-9)
 
 
 def test_switching_to_lvad_starts_the_pump(page: Page) -> None:
@@ -170,6 +171,9 @@ def test_the_csv_download_holds_the_recorded_run(page: Page) -> None:
     header, *rows = answer["text"].splitlines()
     assert answer["name"] == "lvad.csv"
     assert header.split(",") == ["time", *loaded["names"]]
-    times = [float(row.split(",")[0]) for row in rows]
+    times = np.array([float(row.split(",")[0]) for row in rows])
     assert len(rows) > 100 and times[0] == 0.0
-    assert np.allclose(np.diff(times), 0.005)
+    # the 5 ms grid, and a sample at each beat end between (75 bpm: on the grid)
+    assert np.all(np.diff(times) > 0) and np.all(np.diff(times) <= 0.005 + 1e-12)
+    grid = np.round(times / 0.005) * 0.005
+    assert np.max(np.abs(times - grid)) < 1e-9

@@ -4,7 +4,8 @@
   hm_model.h are rendered from (names, value references, units, bounds, descriptions);
 - a scenario: every parameter's value by FMI name (what a runner sets before
   initialization, fmu.run_fmu.parameter_values), its timed events (the scenario file's,
-  by FMI name), its duration, its netlist's plot panels, the page's controls;
+  by FMI name), its duration, the heart's phase state and its derivative (where beats
+  end), its netlist's plot panels, the page's controls;
 - the per-beat indices: the index catalogue's records (solve/catalogue.py) with their
   statistic as data: the smooth ones as (factor, power) of factor * integral / T^power, the
   others by name (the page computes maximum, minimum and ejection fraction), plus the pump
@@ -61,6 +62,7 @@ def scenario_record(model: Model, identifier: str) -> dict:
                "value": e.entry.value} for e in sorted(model.events, key=lambda e: e.time)]
     return {"name": scenario.name, "description": scenario.description, "module": identifier,
             "duration": scenario.duration, "values": parameter_values(model), "events": events,
+            "heart_clock": {"phase": dae.heart_phase, "rate": f"der({dae.heart_phase})"},
             "controls": control_names(dae), "panels": dae.plots, "pv_loop": list(PV_LOOP),
             "beat_outputs": [y for y in dae.y_names if MONITOR in y]}
 

@@ -4,7 +4,8 @@
  * (modules/IDENTIFIER.json, rendered from the FMU's table); nothing of the model is written
  * here. HemoModel: instantiate, start, set and get by name (with the unit checked when one is
  * given), step to a time, save and restore the state. ScenarioRun: a scenario from site.json
- * (its parameter values and its timed events, applied exactly at their times).
+ * (its parameter values and its timed events, applied exactly at their times; the time of
+ * the next beat end).
  */
 "use strict";
 (function (root) {
@@ -140,6 +141,14 @@
       const values = { ...this.scenario.values, ...changes };
       if (first) this.model.start(values); else this.model.restart(values);
       this.next = 0;
+    }
+
+    /** Time (s) at which the heart's phase next passes a whole beat, from the phase state
+     * and its derivative (scenario.heart_clock), as hemofmu.solve.run_loop finds it. */
+    nextBeatEnd() {
+      const clock = this.scenario.heart_clock;
+      const [phase, rate] = this.model.getMany([clock.phase, clock.rate]);
+      return this.model.time + (Math.floor(phase + 1e-9) + 1 - phase) / rate;
     }
 
     /** Step to t (s), landing on each timed event on the way and applying it there. */

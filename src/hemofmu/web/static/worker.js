@@ -69,8 +69,12 @@ function record() {
   if (beat) postMessage({ type: "beat", beat });
 }
 
+/** Step to the next sample: the next point of the SAMPLE grid or, if sooner, the beat's end
+ * (so that a beat's indices run over exactly one beat, as the Python side's do). */
 function stepSample() {
-  run.scenarioRun.advanceTo(Math.round(run.model.time / SAMPLE + 1) * SAMPLE);
+  const grid = (Math.floor(run.model.time / SAMPLE + 1e-6) + 1) * SAMPLE;
+  const beatEnd = run.scenarioRun.nextBeatEnd();
+  run.scenarioRun.advanceTo(beatEnd < grid - 1e-9 ? beatEnd : grid);
   record();
 }
 
