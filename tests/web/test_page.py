@@ -141,6 +141,12 @@ def test_every_scenario_runs_in_the_page_with_its_events(tmp_path: Path) -> None
             assert np.all(np.isfinite(rows)), name
             for event in events:  # the scenario's timed events, applied by the page
                 assert rows[-1, watched.index(event["name"])] == event["value"], name
+            page.call("run", "fast")  # the page's own stepping: beats and their indices
+            time.sleep(0.7)
+            page.call("pause")
+            assert "stopped" not in page.call("status"), (name, page.call("status"))
+            beat = page.call("beat")
+            assert beat and np.isfinite(beat["values"]["cardiac_output_l_min"]), name
         assert not page.errors()
 
 
