@@ -9,8 +9,8 @@ recorded), medians over the rounds with min and max, and the ratio native / WebA
 (median of the per-round ratios). The module's first run in a fresh node process also
 holds V8's compilation of the WebAssembly functions on their first call; it is reported
 apart ("cold"), the rest are the repeats after it. Then the page in headless Chromium: the
-mean time to draw one animation frame (waveforms and PV loop) while the scenario runs in
-real time.
+mean time to draw one animation frame (waveforms, PV loop, beat table) while the scenario
+runs in real time, and its speed when it runs as fast as it goes.
 
     python benchmarks/bench_web.py [--out benchmarks/web_results] [--rounds 5]
 """
@@ -89,15 +89,22 @@ def compare(site: Path, scenario: str, interval: float, rounds: int) -> dict:
                                                                               strict=True))}
 
 
-def frame_times(site: Path) -> dict[str, float]:
-    """The page's mean draw time per animation frame (ms), each scenario in real time."""
+def page_figures(site: Path) -> dict[str, dict[str, float]]:
+    """Per scenario, in headless Chromium: the mean draw time per animation frame (ms) while
+    it runs in real time, then the page's speed "as fast as it goes" (x real time: simulated
+    over wall seconds, the worker's stepping with its sampling, beat indices and posting)."""
     found = {}
     with open_page(site) as page:
         for scenario in SCENARIOS:
             page.call("load", scenario)
             page.call("run", "1")
             time.sleep(FRAME_SECONDS)
-            found[scenario] = page.call("frameTime")
+            frame = page.call("frameTime")
+            start, began = page.call("time"), time.perf_counter()
+            page.call("run", "fast")
+            time.sleep(FRAME_SECONDS)
+            fast = (page.call("time") - start) / (time.perf_counter() - began)
+            found[scenario] = {"frame_ms": frame, "fast_x_real_time": fast}
     return found
 
 
@@ -120,11 +127,11 @@ def main() -> None:
                 grid: compare(site, scenario, interval, args.rounds)
                 for grid, interval in GRIDS.items()}
             print(scenario, json.dumps(results["scenarios"][scenario]["one_step"], indent=1))
-        results["page_frame_ms"] = frame_times(site)
+        results["page"] = page_figures(site)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_web.json").write_text(json.dumps(results, indent=1) + "\n")
-    print("frame ms", results["page_frame_ms"], f"wrote {out / 'bench_web.json'}")
+    print("page", results["page"], f"wrote {out / 'bench_web.json'}")
 
 
 if __name__ == "__main__":

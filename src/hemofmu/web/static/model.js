@@ -27,6 +27,7 @@
       if (!this.handle) throw new ModelError(`${table.identifier}: fmi2Instantiate failed`);
       this.time = 0;
       this.buffers = new Map();
+      this.byArray = new WeakMap();
     }
 
     /** The table's record of a variable; an unknown name is an error naming it. */
@@ -45,16 +46,20 @@
       throw new ModelError(`${what}: ${text || "FMI status " + status}`);
     }
 
-    /** Heap arrays of value references and values for a list of names, kept per list. */
+    /** Heap arrays of value references and values for a list of names, kept per list (and
+     * found without joining the names when the same array comes again). */
     buffer(names) {
+      let found = this.byArray.get(names);
+      if (found) return found;
       const key = names.join("\n");
-      let found = this.buffers.get(key);
+      found = this.buffers.get(key);
       if (!found) {
         const n = names.length;
         found = { n, vrs: this.m._malloc(4 * n), values: this.m._malloc(8 * n) };
         names.forEach((name, k) => { this.m.HEAPU32[(found.vrs >> 2) + k] = this.variable(name).vr; });
         this.buffers.set(key, found);
       }
+      this.byArray.set(names, found);
       return found;
     }
 
@@ -134,6 +139,7 @@
       this.model = model;
       this.scenario = scenario;
       this.next = 0;
+      this.clock = [scenario.heart_clock.phase, scenario.heart_clock.rate];
     }
 
     /** Initialize (restart after the first time) with the scenario's values, then `changes`. */
@@ -146,8 +152,7 @@
     /** Time (s) at which the heart's phase next passes a whole beat, from the phase state
      * and its derivative (scenario.heart_clock), as hemofmu.solve.run_loop finds it. */
     nextBeatEnd() {
-      const clock = this.scenario.heart_clock;
-      const [phase, rate] = this.model.getMany([clock.phase, clock.rate]);
+      const [phase, rate] = this.model.getMany(this.clock);
       return this.model.time + (Math.floor(phase + 1e-9) + 1 - phase) / rate;
     }
 

@@ -42,7 +42,8 @@ worker.onmessage = ({ data }) => {
     state.running = false;
     state.failed = true;
     $("toggle").textContent = "Run";
-    report(`The model stopped at ${data.time.toFixed(3)} s: ${data.error}. Press Run to start the scenario again from 0 s.`);
+    report(`The model stopped at ${data.time.toFixed(3)} s: ${data.error}. ` +
+      "Press Run to start the scenario again from 0 s.");
   }
 };
 
@@ -83,8 +84,10 @@ function buildPanels(scenario) {
 function clamp(control, raw) {
   const value = Number(raw);
   if (raw === "" || !Number.isFinite(value)) return [null, `${control.name}: "${raw}" is not a number`];
-  if (control.max !== null && value > control.max) return [control.max, `${control.name} = ${value} is above its limit ${control.max} ${control.unit}: set to ${control.max}`];
-  if (control.min !== null && value < control.min) return [control.min, `${control.name} = ${value} is below its limit ${control.min} ${control.unit}: set to ${control.min}`];
+  const beyond = (limit, side) =>
+    [limit, `${control.name} = ${value} is ${side} its limit ${limit} ${control.unit}: set to ${limit}`];
+  if (control.max !== null && value > control.max) return beyond(control.max, "above");
+  if (control.min !== null && value < control.min) return beyond(control.min, "below");
   if (control.positive && !(value > 0)) return [null, `${control.name} must be above 0 ${control.unit}`];
   return [value, ""];
 }
@@ -106,7 +109,8 @@ async function changeSetting(control, raw, inputs) {
     const answer = await ask("set", { name: control.name, value });
     control.value = answer.value;
     if (answer.restarted) { state.window.clear(); state.loop.clear(); }
-    report(problem || (answer.restarted ? `${control.name} = ${value} ${control.unit}: the run restarted from 0 s` : ""));
+    const restarted = `${control.name} = ${value} ${control.unit}: the run restarted from 0 s`;
+    report(problem || (answer.restarted ? restarted : ""));
   } catch (error) {
     report(`${control.name} = ${value} not taken: ${error.message}`);
   }
@@ -121,7 +125,8 @@ function buildSettings() {
     box.className = "setting";
     const label = document.createElement("label");
     label.htmlFor = `set-${control.name}`;
-    label.textContent = `${control.name}${control.unit ? ", " + control.unit : ""}${control.restart ? " (restarts)" : ""}`;
+    label.textContent = control.name + (control.unit ? `, ${control.unit}` : "") +
+      (control.restart ? " (restarts)" : "");
     label.title = control.description;
     const slider = document.createElement("input");
     const [low, high] = sliderRange(control);
@@ -145,16 +150,23 @@ function showBeat() {
   const body = $("indices").tBodies[0];
   body.replaceChildren();
   const values = state.beat ? state.beat.values : {};
-  const rows = state.indices.map((r) => [r.label, values[r.key] === undefined ? "–" : format(r, values[r.key]), r.unit === "1" ? "" : r.unit]);
+  const rows = state.indices.map((r) => [r.label,
+    values[r.key] === undefined ? "–" : format(r, values[r.key]), r.unit === "1" ? "" : r.unit]);
   if (state.beat) {
     for (const name of state.scenario.beat_outputs) {
       const row = state.window.rows[state.window.rows.length - 1];
-      if (row && column(name) >= 0) rows.push([`${name} (last pump beat)`, row[column(name)].toPrecision(4), unitOf(name)]);
+      if (row && column(name) >= 0) {
+        rows.push([`${name} (last pump beat)`, row[column(name)].toPrecision(4), unitOf(name)]);
+      }
     }
   }
   for (const cells of rows) {
     const tr = body.insertRow();
-    cells.forEach((text, k) => { const td = tr.insertCell(); td.textContent = text; if (k === 1) td.className = "value"; });
+    cells.forEach((text, k) => {
+      const td = tr.insertCell();
+      td.textContent = text;
+      if (k === 1) td.className = "value";
+    });
   }
 }
 
@@ -165,7 +177,8 @@ async function load(name) {
     indices: answer.indices, scenario: answer.scenario, beat: null, rate: null, failed: false });
   state.window.clear(); state.loop.clear();
   $("description").textContent = answer.scenario.description +
-    (answer.scenario.events.length ? ` Timed events: ${answer.scenario.events.map((e) => `${e.name} = ${e.value} at ${e.time} s`).join("; ")}.` : "");
+    (answer.scenario.events.length ? " Timed events: " + answer.scenario.events
+      .map((e) => `${e.name} = ${e.value} at ${e.time} s`).join("; ") + "." : "");
   buildPanels(answer.scenario);
   buildSettings();
   showBeat();
@@ -213,7 +226,10 @@ async function main() {
     if (state.failed) await load(picker.value);  // a failed instance starts again from 0 s
     else await ask(state.running ? "run" : "pause", { speed: speedValue() });
   });
-  $("download").addEventListener("click", async () => { const { text, name } = await ask("csv"); download(text, name); });
+  $("download").addEventListener("click", async () => {
+    const { text, name } = await ask("csv");
+    download(text, name);
+  });
   await load(picker.value);
   requestAnimationFrame(frame);
 }

@@ -9,6 +9,7 @@ importScripts("model.js", "indices.js");
 
 const SAMPLE = 0.005;  // s between recorded samples (the waveforms' and the indices' grid)
 const BUDGET = 12;     // ms of stepping before the worker posts and yields
+const FAST_BUDGET = 30;  // the same as fast as it goes (a yield costs at least 4 ms of timer)
 const KEPT = 60000;    // samples kept for the CSV: the last 300 s (memory stays bounded)
 let site = null;
 let tables = {};
@@ -42,8 +43,8 @@ async function load({ scenario: name, changes = {} }) {
   const names = [...new Set([site.heart_phase, ...plotted, ...scenario.pv_loop,
     ...site.indices.flatMap((r) => r.signals), ...scenario.beat_outputs])]
     .filter((n) => model.byName.has(n));
-  run = { scenario, model, scenarioRun, names, beats: new BeatIndices(site.indices, names, site.heart_phase),
-    changes: { ...changes } };
+  const beats = new BeatIndices(site.indices, names, site.heart_phase);
+  run = { scenario, model, scenarioRun, names, beats, changes: { ...changes } };
   recorded = { t: [], rows: [] };
   pending = { t: [], rows: [] };
   record();
@@ -57,7 +58,7 @@ async function load({ scenario: name, changes = {} }) {
 }
 
 function record() {
-  const row = Array.from(run.model.getMany(run.names));
+  const row = run.model.getMany(run.names);  // a Float64Array of its own
   const time = run.model.time;
   recorded.t.push(time); recorded.rows.push(row);
   if (recorded.t.length > KEPT * 1.1) {
@@ -108,7 +109,8 @@ function tick() {
   if (!clock) clock = { wall: began, sim: run.model.time };
   const target = Number.isFinite(speed) ? clock.sim + speed * (began - clock.wall) / 1000 : Infinity;
   try {
-    while (run.model.time + SAMPLE <= target + 1e-9 && performance.now() - began < BUDGET) {
+    const budget = Number.isFinite(speed) ? BUDGET : FAST_BUDGET;
+    while (run.model.time + SAMPLE <= target + 1e-9 && performance.now() - began < budget) {
       stepSample();
     }
   } catch (error) {
