@@ -81,3 +81,14 @@ ASSISTED = ("lvad", "lvad_start", "rvad", "lvad_co", "lvad_counter", "lvad_apex"
 def assisted() -> dict[str, Run]:
     """The pump scenarios through their compiled kernels, to periodic steady state."""
     return {name: run_scenario(name, show_progress=False) for name in ASSISTED}
+
+
+@pytest.fixture(scope="session")
+def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """What `hemofmu web normal lvad --out DIR` writes (two netlists' WebAssembly modules,
+    from the test cache): the page of the browser tests (tests/web)."""
+    from hemofmu.web.site import write_site
+
+    folder = tmp_path_factory.mktemp("site")
+    write_site(["normal", "lvad"], folder)
+    return folder
