@@ -6,7 +6,14 @@ import math
 from xml.sax.saxutils import quoteattr
 
 from hemofmu import __version__
-from hemofmu.codegen.variables import DEFAULT_STEP, SETTINGS, STEP_BOUNDS, FmiVariable, offsets
+from hemofmu.codegen.variables import (
+    DEFAULT_STEP,
+    REALTIME_SWITCH,
+    SETTINGS,
+    STEP_BOUNDS,
+    FmiVariable,
+    offsets,
+)
 
 # A state's typical magnitude in its unit, the absolute part of its local error scale
 # error_tolerance (typical + |x|); 1 for every unit not listed. Flows: 100 ml/s, a cardiac
@@ -125,6 +132,7 @@ def model_header(table: list[FmiVariable], sizes: dict[str, int], guid: str,
               solver_settings_macro(solver),
               f"#define HM_VR_BOUND_LOW {solver[STEP_BOUNDS[0]].vr}",
               f"#define HM_VR_BOUND_HIGH {solver[STEP_BOUNDS[1]].vr}",
+              f"#define HM_VR_REALTIME {solver[REALTIME_SWITCH].vr}",
               c_array("double", "HM_P_START", [_c_double(v.start) for v in params]),
               c_array("double", "HM_P_MAX", [_c_double(v.maximum) for v in params]),
               c_array("double", "HM_P_MIN", [_c_double(v.minimum) for v in params]),

@@ -17,12 +17,14 @@ from hemofmu.model.dae import Dae
 
 
 class SolverSetting(NamedTuple):
-    """A kernel solver setting: FMI name, unit, start value, description."""
+    """A kernel solver setting: FMI name, unit, start value, description; a switch takes 0
+    (off) or 1 (on), any other setting a value > 0."""
 
     name: str
     unit: str
     start: float
     description: str
+    switch: bool = False
 
     @property
     def field(self) -> str:
@@ -39,11 +41,16 @@ SOLVER_SETTINGS = tuple(SolverSetting(*fields) for fields in (
     ("solver.tolerance", "1", 1e-6, "Newton tolerance (relative and absolute)"),
     ("solver.error_tolerance", "1", 1e-3, "local error tolerance of the step-size control "
      "(relative; absolute times each state's typical magnitude: 100 ml/s for flows, else 1)"),
+    ("solver.realtime", "1", 0.0, "1: bounded-cost real-time stepping (fixed steps of at most "
+     "solver.step_max ending on every communication point, capped Newton iterations and "
+     "event location, no halving; bounds reached are counted in solver.realtime_bound_hits); "
+     "0: off", True),
 ))
 SETTINGS = {setting.name: setting for setting in SOLVER_SETTINGS}
 # (lower, upper): the lower step bound must not exceed the upper. Checked by fmi2SetReal
 # (hm_fmi2.c, through HM_VR_BOUND_LOW/HIGH in hm_model.h) and, before a run, on `--set`.
 STEP_BOUNDS = ("solver.step_min", "solver.step_max")
+REALTIME_SWITCH = "solver.realtime"  # hm_model.h's HM_VR_REALTIME
 DEFAULT_STEP = SETTINGS["solver.step_max"].start  # s, the DefaultExperiment's stepSize
 SOLVER_STATISTICS = (
     ("solver.steps", "accepted Radau IIA steps since initialization"),
@@ -54,6 +61,10 @@ SOLVER_STATISTICS = (
     ("solver.rejected_steps", "steps retried shorter for their error since initialization"),
     ("solver.residual_evaluations", "stage and algebraic residual evaluations since "
      "initialization"),
+    ("solver.realtime_bound_hits", "real-time mode: bounds reached and accepted since "
+     "initialization (a Newton solve stopped at its cap, an event not located to 1e-6 s "
+     "within its capped search, a mode switch left unlocated after the events allowed per "
+     "communication step)"),
 )
 
 
@@ -111,9 +122,11 @@ def variable_table(dae: Dae, values: np.ndarray,
             variability="tunable" if spec.tunable else "fixed", unit=spec.unit,
             description=spec.description, start=float(value), positive=spec.positive,
             maximum=spec.maximum, minimum=spec.minimum)
-    for name, unit, start, description in SOLVER_SETTINGS:
-        add(name=name, kind="solver", causality="parameter", variability="fixed", unit=unit,
-            description=description, start=start, positive=True)
+    for setting in SOLVER_SETTINGS:
+        add(name=setting.name, kind="solver", causality="parameter", variability="fixed",
+            unit=setting.unit, description=setting.description, start=setting.start,
+            positive=not setting.switch, minimum=0.0 if setting.switch else -math.inf,
+            maximum=1.0 if setting.switch else math.inf)
     for name in dae.u_names:
         add(name=name, kind="input", causality="input", variability="continuous",
             unit=dae.units.get(name, ""), description=dae.descriptions.get(name, "input"),

@@ -18,7 +18,7 @@ from hemofmu.model.parameters import normalise_unit
 ORIGIN = "--set"
 ASSIGNMENT = re.compile(r"^\s*([^=\s]+)\s*=\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
                         r"\s*\[?([^\]]*)\]?\s*$")
-SOLVER_UNITS = {name: unit for name, unit, _, _ in SOLVER_SETTINGS}
+SOLVER_UNITS = {setting.name: setting.unit for setting in SOLVER_SETTINGS}
 
 
 def parse_settings(items: list[str], dae: Dae) -> tuple[dict[str, float], dict[str, float]]:

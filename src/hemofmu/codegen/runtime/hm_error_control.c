@@ -97,21 +97,25 @@ static void start_after_event(hm_data *d, const double *m_before) {
  * ends, hm_guard_dip: the step is shortened to it first), retried shorter while the
  * error estimate of the (cut) step exceeds the tolerance (down to step_min) or Newton
  * fails (halved, down to any length). `level` is the controller's step, of which h may
- * be a part. */
+ * be a part. In the real-time mode nothing is retried shorter (no halving, no error
+ * estimate), at most RT_MAX_DIPS dips are looked for, and once the doStep's RT_MAX_EVENTS
+ * events are located a crossing guard switches its mode at the step's end (a bound hit). */
 int hm_step_once(hm_instance *inst, double h, double level) {
     hm_data *d = &inst->d;
     double alg[HM_ARR(HM_NZ)];
-    int halvings = 0, dips = 0;
+    int rt = hm_realtime(d), controlled = hm_error_controlled(d);
+    int halvings = 0, dips = 0, max_halvings = rt ? 0 : MAX_HALVINGS;
+    int max_dips = rt ? (inst->rt_events_left > 0 ? RT_MAX_DIPS : 0) : MAX_DIPS;
     /* x'(0): for the error estimate and the Euler start (h only shrinks in the loop below,
      * so a polynomial that predicts the first try predicts every retry); fixed steps
      * skipped it at 7 % of their instructions */
-    if (d->step_min < d->step_max || !hm_polynomial_predicts(d, h)) {
+    if (controlled || !hm_polynomial_predicts(d, h)) {
         inst->res[HM_RES_DAE_ODE] = inst->slope; inst->res[HM_RES_DAE_ALG] = alg;
         call_model(inst, hm_dae, d->t, d->x, d->z);
     }
     for (;;) {
         if (hm_try_step(inst, h) != HM_OK) {
-            if (++halvings > MAX_HALVINGS) break;
+            if (++halvings > max_halvings) break;
             h *= 0.5;
             level = fmin(level, h);
             continue;
@@ -123,22 +127,29 @@ int hm_step_once(hm_instance *inst, double h, double level) {
         /* a guard that dips below zero inside the step and comes back (no sign change at
          * its ends): the step is retried to the first interior point where it is negative,
          * whose end then crosses and is cut at the zero */
-        if (!event && dips < MAX_DIPS) {
+        if (!event && dips < max_dips) {
             double th = hm_guard_dip(inst, h);
             if (th < 1.0) {
                 dips++;
+                if (rt) inst->rt_events_left--;  /* a dip ends the step early, as an event */
                 h *= th;
                 continue;
             }
         }
+        if (event && rt && inst->rt_events_left <= 0) {
+            hm_bound_hit(d);  /* the switch is taken at the step's end, unlocated */
+            accept(inst, step);
+            d->prev_valid = 0;
+            return hm_consistent_modes(inst);
+        }
         if (event && hm_locate_event(inst, h, &step) != HM_OK) {
-            if (++halvings > MAX_HALVINGS) break;
+            if (++halvings > max_halvings) break;
             h *= 0.5;
             level = fmin(level, h);
             continue;
         }
         /* fixed steps (step_min = step_max) need no estimate */
-        double err = d->step_min < d->step_max ? step_error(inst, step) : 0.0;
+        double err = controlled ? step_error(inst, step) : 0.0;
         if (err > 1.0 && step > d->step_min * (1.0 + 1e-6)) {
             d->counters[HM_STAT_REJECTED_STEPS] += 1.0;
             level = fmin(step_level(d, step, err), 0.5 * level);
@@ -151,11 +162,12 @@ int hm_step_once(hm_instance *inst, double h, double level) {
         if (event) {
             accept(inst, step);
             d->counters[HM_STAT_EVENTS] += 1.0;
+            if (rt) inst->rt_events_left--;
             d->prev_valid = 0;
             double m_before[HM_ARR(HM_NM)];
             memcpy(m_before, d->m, sizeof m_before);
             int status = hm_consistent_modes(inst);
-            if (d->step_min < d->step_max) start_after_event(d, m_before);
+            if (controlled) start_after_event(d, m_before);
             return status;
         }
         if (d->event_mode) d->event_level[d->event_mode - 1] = d->h_next;
@@ -163,7 +175,11 @@ int hm_step_once(hm_instance *inst, double h, double level) {
         accept(inst, h);
         return HM_OK;
     }
-    snprintf(inst->msg, HM_MSG, "Newton did not converge at t = %.9g s even with step %.3g s",
-             d->t, h);
+    if (rt)
+        snprintf(inst->msg, HM_MSG, "real-time step: Newton did not converge within %d "
+                 "iterations at t = %.9g s (step %.3g s)", RT_MAX_NEWTON, d->t, h);
+    else
+        snprintf(inst->msg, HM_MSG, "Newton did not converge at t = %.9g s even with step "
+                 "%.3g s", d->t, h);
     return HM_FAIL;
 }

@@ -5,6 +5,11 @@
 #include "hm_solver_internal.h"
 
 #define EVENT_TIME_TOL 1e-10
+
+/* the event-time tolerance: RT_EVENT_TIME_TOL in the real-time mode */
+static double event_time_tol(const hm_data *d) {
+    return hm_realtime(d) ? RT_EVENT_TIME_TOL : EVENT_TIME_TOL;
+}
 #define DIP_CHECKS 3  /* interior points per step where a guard's dip is looked for */
 
 double hm_end_guard(hm_instance *inst, double h) {
@@ -46,10 +51,11 @@ static double polynomial_root(hm_instance *inst, const double *w, double h, doub
     double lo = 0.0, hi = th_end, g_lo = polynomial_guard(inst, w, h, 0.0);
     double g_hi = polynomial_guard(inst, w, h, hi);
     if (g_hi >= 0.0) return hi;
-    const double tol = 0.25 * EVENT_TIME_TOL / h, margin = 0.1 * tol;
+    const double tol = 0.25 * event_time_tol(&inst->d) / h, margin = 0.1 * tol;
     double widths[2] = {INFINITY, INFINITY};  /* the bracket before each of the last two trials */
     int kept = 0;  /* +1: lo was kept by the last trial, -1: hi was */
-    for (int it = 0; it < 200 && hi - lo > tol; it++) {
+    const int evals = hm_realtime(&inst->d) ? RT_MAX_ROOT_EVALS : 200;
+    for (int it = 0; it < evals && hi - lo > tol; it++) {
         double th = hi - g_hi * (hi - lo) / (g_hi - g_lo);
         if (hi - lo > 0.5 * widths[it % 2]) th = 0.5 * (lo + hi);
         widths[it % 2] = hi - lo;
@@ -74,29 +80,46 @@ static double polynomial_root(hm_instance *inst, const double *w, double h, doub
  * same polynomial), and the zero found again on that step's own polynomial, extrapolated
  * when the step stopped short, until a step has crossed and its own polynomial puts the
  * zero within EVENT_TIME_TOL of its end. Trials stay inside the bracket (a, b] of steps
- * that have not / have crossed (bisection when a predicted zero leaves it). */
+ * that have not / have crossed (bisection when a predicted zero leaves it). The real-time
+ * mode locates to RT_EVENT_TIME_TOL and stops after RT_MAX_LOCATE_SOLVES solves at the
+ * shortest step that has crossed, or, at a solve that does not converge within its bounds,
+ * at the trial point on the last solved polynomial (each a bound hit). */
 int hm_locate_event(hm_instance *inst, double h, double *h_event) {
     double poly[HM_NW], crossed[HM_NW], poly_h = h, a = 0.0, b = h;
+    const int rt = hm_realtime(&inst->d);
+    const double tol = event_time_tol(&inst->d);
     memcpy(poly, inst->stage_w, sizeof poly);
     memcpy(crossed, inst->stage_w, sizeof crossed);
-    double c = polynomial_root(inst, poly, h, 1.0) * h + 0.5 * EVENT_TIME_TOL;
-    for (int it = 0; it < 60 && b - a > EVENT_TIME_TOL; it++) {
+    double c = polynomial_root(inst, poly, h, 1.0) * h + 0.5 * tol;
+    int located = 0;
+    for (int it = 0; it < (rt ? RT_MAX_LOCATE_SOLVES : 60) && b - a > tol; it++) {
         if (!(c > a && c < b)) c = 0.5 * (a + b);
         hm_stages_on_polynomial(inst, poly, poly_h, c);
-        if (hm_newton_stages(inst, c) != HM_OK) return HM_FAIL;
+        if (hm_newton_stages(inst, c) != HM_OK) {
+            if (!rt) return HM_FAIL;
+            /* real-time: the step is cut at c on the last solved step's polynomial, not
+             * solved there (a bound hit) */
+            hm_stages_on_polynomial(inst, poly, poly_h, c);
+            if (hm_end_guard(inst, c) < 0.0) {
+                b = c;
+                memcpy(crossed, inst->stage_w, sizeof crossed);
+            }
+            break;
+        }
         memcpy(poly, inst->stage_w, sizeof poly);
         poly_h = c;
         if (hm_end_guard(inst, c) < 0.0) {
             b = c;
             memcpy(crossed, inst->stage_w, sizeof crossed);
             double zero = polynomial_root(inst, poly, c, 1.0) * c;
-            if (c - zero <= EVENT_TIME_TOL) break;
-            c = zero + 0.5 * EVENT_TIME_TOL;
+            if (c - zero <= tol) { located = 1; break; }
+            c = zero + 0.5 * tol;
         } else {
             a = c;
-            c = polynomial_root(inst, poly, c, b / c) * c + 0.5 * EVENT_TIME_TOL;
+            c = polynomial_root(inst, poly, c, b / c) * c + 0.5 * tol;
         }
     }
+    if (rt && !located && b - a > tol) hm_bound_hit(&inst->d);
     *h_event = b;
     memcpy(inst->stage_w, crossed, sizeof crossed);
     return HM_OK;

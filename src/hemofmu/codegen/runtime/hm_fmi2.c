@@ -69,7 +69,7 @@ static void set_defaults(hm_instance *inst) {
 #define HM_SET_DEFAULT(field, vr, start) inst->d.field = start;
     HM_SOLVER_SETTINGS(HM_SET_DEFAULT)
 #undef HM_SET_DEFAULT
-    inst->d.dirty = 1;
+    inst->d.dirty = HM_DIRTY_ALL;
 }
 
 /* ---- instance life cycle ---- */
@@ -239,6 +239,14 @@ static int check_value(hm_instance *inst, fmi2ValueReference r, double v) {
         }
         return HM_OK;
     }
+    if (r == HM_VR_REALTIME) {
+        if (!(v == 0.0 || v == 1.0) || (inst->fmi_state & S_RUNNING)) {
+            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s must be 0 or 1 and set before "
+                     "initialization ends", name);
+            return HM_FAIL;
+        }
+        return HM_OK;
+    }
     if (r >= HM_VR_SOLVER && r < HM_VR_U) {
         if (!(v > 0.0) || (inst->fmi_state & S_RUNNING)) {
             snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s must be > 0 and set before "
@@ -291,7 +299,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         if (*slot == value[i]) continue;
         if (r < HM_VR_SOLVER) inst->p_changed[r - HM_VR_P] = 1;
         *slot = value[i];
-        inst->d.dirty = 1;
+        /* inputs alone keep the real-time mode's factorisation and predictor (hm_refresh) */
+        int input = r >= HM_VR_U && r < HM_VR_Y;
+        if (!input) inst->d.dirty = HM_DIRTY_ALL;
+        else if (!inst->d.dirty) inst->d.dirty = HM_DIRTY_INPUTS;
     }
     return fmi2OK;
 }

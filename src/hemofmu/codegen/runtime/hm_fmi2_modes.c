@@ -93,7 +93,7 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     hm_instance *inst = c;
     if (!allowed(inst, "fmi2NewDiscreteStates", S_EVENT)) return fmi2Error;
-    inst->d.dirty = 1;
+    inst->d.dirty = HM_DIRTY_ALL;
     if (hm_refresh(inst) != HM_OK) return fail(inst, fmi2Error);
     mark_good(inst);
     info->newDiscreteStatesNeeded = fmi2False;

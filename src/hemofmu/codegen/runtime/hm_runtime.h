@@ -40,7 +40,8 @@ typedef struct {
                            * computing the start state */
     double h_next;        /* the step the controller proposes next (s) */
     double last_good_t;   /* fmi2LastSuccessfulTime */
-    int dirty;            /* parameters/inputs/states changed: re-solve z and the modes */
+    int dirty;            /* parameters/inputs/states changed: re-solve z and the modes
+                           * (HM_DIRTY_INPUTS: only inputs, HM_DIRTY_ALL: anything) */
     int lu_valid;         /* cached stage-Jacobian factorisation usable */
     int lu_static;        /* ... and on the static pattern (else partial pivoting) */
     double lu_h;
@@ -93,12 +94,14 @@ typedef struct {
     double lu_work[HM_NW * HM_NW];  /* the stage matrix for partial pivoting (dense) */
     double slope[HM_ARR(HM_NX)];  /* x'(t) at the start of the step being solved */
     double sens[HM_ARR(HM_NS_ROWS * HM_NS_COLS)];
+    int rt_events_left;   /* real-time mode: events still located in this doStep */
     double y[HM_ARR(HM_NY)];
     double xdot[HM_ARR(HM_NX)];
     char msg[HM_MSG];
 } hm_instance;
 
 enum { HM_OK = 0, HM_FAIL = 1 };
+enum { HM_DIRTY_ALL = 1, HM_DIRTY_INPUTS = 2 };
 
 /* solver (hm_solver.c): each returns HM_OK, or HM_FAIL with inst->msg set */
 int hm_initialize(hm_instance *inst);

@@ -28,7 +28,9 @@ int hm_solve_z(hm_instance *inst) {
     double l_val[HM_ARR(HM_NZ * HM_NZ)], u_val[HM_ARR(HM_NZ * HM_NZ)], inv_diag[HM_ARR(HM_NZ)];
     lu_pattern pat = {l_start, l_row, u_start, u_row, l_val, u_val, inv_diag};
     if (HM_NZ == 0) return HM_OK;
-    for (int it = 0; it < 50; it++) {
+    /* the real-time mode's cap holds after initialization (the start solve is not paced) */
+    const int cap = hm_realtime(d) && d->initialized ? RT_MAX_Z_NEWTON : 50;
+    for (int it = 0; it < cap; it++) {
         inst->res[HM_RES_ALG_ALG] = r; inst->res[HM_RES_ALG_J] = jac;
         call_model(inst, hm_alg, d->t, d->x, d->z);
         d->counters[HM_STAT_RESIDUAL_EVALUATIONS] += 1.0;
@@ -65,9 +67,23 @@ int hm_initialize(hm_instance *inst) {
     return status;
 }
 
+/* New values at a communication point: the algebraics and modes are made consistent with
+ * them. The stage factorisation and the last step's polynomial (Newton's predictor) are
+ * discarded, except in the real-time mode when only inputs changed: Newton started on the
+ * old polynomial with the old factorisation still converges to the tolerance (simplified
+ * Newton), and a refactorisation and an Euler start at every period cost more than the step
+ * (docs/guide/realtime.md). */
 int hm_refresh(hm_instance *inst) {
     if (!inst->d.dirty) return HM_OK;
+    int keep = inst->d.dirty == HM_DIRTY_INPUTS && hm_realtime(&inst->d);
     inst->d.dirty = 0;
+    if (keep) {
+        double m_before[HM_ARR(HM_NM)];
+        memcpy(m_before, inst->d.m, sizeof m_before);
+        int status = hm_consistent_modes(inst);
+        if (memcmp(m_before, inst->d.m, sizeof m_before) != 0) inst->d.prev_valid = 0;
+        return status;
+    }
     inst->d.lu_valid = 0;
     inst->d.prev_valid = 0;
     /* new values hold from the communication point on: start there; the switches of the
@@ -127,6 +143,7 @@ static void resume_ahead(hm_data *d) {
 int hm_advance(hm_instance *inst, double t_end) {
     hm_data *d = &inst->d;
     const double reached = 1e-12 * (1.0 + fabs(t_end));
+    if (hm_realtime(d)) return hm_rt_advance(inst, t_end);
     if (hm_refresh(inst) != HM_OK) return HM_FAIL;
     if (d->ahead) {
         if (d->ahead_t - t_end >= -reached) return view_at(inst, t_end);

@@ -9,11 +9,35 @@
  *   hm_error_control.c  one accepted step: error estimate, step levels, retries
  *   hm_events.c         locating a guard zero inside a step
  *   hm_modes.c          the switching rule: signed guards, consistent modes, latches
+ *   hm_realtime.c       the real-time mode: fixed steps ending on communication points
  */
 #ifndef HM_SOLVER_INTERNAL_H
 #define HM_SOLVER_INTERNAL_H
 
 #include "hm_runtime.h"
+
+/* ---- the real-time mode's bounds (solver.realtime = 1; hm_realtime.c): every doStep
+ * takes ceil(communication step / step_max) fixed steps, plus one per located event ---- */
+#define RT_MAX_NEWTON 8          /* stage Newton iterations per solve */
+#define RT_MAX_FACTORIZATIONS 2  /* stage-Jacobian factorisations per solve */
+#define RT_ACCEPT_ERR 1e3        /* a solve stopped at its cap is kept if its last update
+                                  * was below RT_ACCEPT_ERR Newton tolerances (0.1 %) */
+#define RT_MAX_EVENTS 2          /* events located per doStep; later switches at step ends */
+#define RT_MAX_LOCATE_SOLVES 3   /* stage solves locating one event ... */
+#define RT_EVENT_TIME_TOL 1e-6   /* ... to this (s; the default mode: 1e-10 s) */
+#define RT_MAX_ROOT_EVALS 16     /* guard evaluations per root search on a polynomial */
+#define RT_MAX_DIPS 1            /* interior-dip retries per step */
+#define RT_MAX_Z_NEWTON 10       /* Newton iterations on the algebraics per solve */
+
+static inline int hm_realtime(const hm_data *d) { return d->realtime != 0.0; }
+/* the step size is error-controlled (else fixed steps, no error estimate) */
+static inline int hm_error_controlled(const hm_data *d) {
+    return d->step_min < d->step_max && !hm_realtime(d);
+}
+/* count a real-time bound reached and accepted */
+static inline void hm_bound_hit(hm_data *d) {
+    d->counters[HM_STAT_REALTIME_BOUND_HITS] += 1.0;
+}
 
 /* the predictor and the dense output are the 2-stage collocation polynomial */
 typedef char hm_two_stages[HM_NSTAGE == 2 ? 1 : -1];
@@ -103,6 +127,10 @@ double hm_guard_dip(hm_instance *inst, double h);
 /* the first guard zero in (0, h] of the solved step in inst->stage_w, in *h_event; leaves
  * the step to just past it in inst->stage_w */
 int hm_locate_event(hm_instance *inst, double h, double *h_event);
+
+/* ---- the real-time mode (hm_realtime.c) ---- */
+/* advance to t_end in fixed steps that end on it, within the RT_* bounds */
+int hm_rt_advance(hm_instance *inst, double t_end);
 
 /* ---- error control (hm_error_control.c) ---- */
 /* one accepted step of length h (cut at a guard zero, retried shorter); `level` is the

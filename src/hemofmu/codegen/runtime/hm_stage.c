@@ -83,18 +83,22 @@ static int lu_usable(const hm_data *d, double h) {
  * error 100x). Tied to the error tolerance (RADAU5's kappa 0.03) the test left 1.8e-5
  * (`normal`) and 4.8e-5 (`lvad`) beat-start errors, above the 1e-5 aimed at. With error
  * control on, a slow contraction (above SLOW_RATE, not 0.25) first refreshes the
- * factorisation once and only then switches to full Newton. */
+ * factorisation once and only then switches to full Newton. In the real-time mode the solve
+ * stops after RT_MAX_NEWTON iterations with at most RT_MAX_FACTORIZATIONS factorisations
+ * (a slow contraction refreshes it, never full Newton); a solve stopped there is kept, and
+ * counted as a bound hit, if its last update was below RT_ACCEPT_ERR tolerances. */
 int hm_newton_stages(hm_instance *inst, double h) {
     hm_data *d = &inst->d;
     double *w = inst->stage_w, *r = inst->stage_r;
-    double previous = INFINITY;
-    int full = 0, refresh = 0, fresh = 0, diverging = 0;
-    int controlled = d->step_min < d->step_max;
-    for (int it = 0; it < 2 * MAX_NEWTON; it++) {
+    double previous = INFINITY, err = INFINITY;
+    int full = 0, refresh = 0, fresh = 0, diverging = 0, factorizations = 0;
+    int controlled = hm_error_controlled(d), rt = hm_realtime(d);
+    for (int it = 0; it < (rt ? RT_MAX_NEWTON : 2 * MAX_NEWTON); it++) {
         if (full || refresh || !lu_usable(d, h)) {
             if (factor_stage_jacobian(inst, h) != HM_OK) return HM_FAIL;
             fresh = 1;
             refresh = 0;
+            factorizations++;
         }
         stage_args(inst, w, &h);
         inst->res[HM_RES_STAGE_R] = r;
@@ -103,7 +107,7 @@ int hm_newton_stages(hm_instance *inst, double h) {
         hm_stage_matrix_solve(d, r);
         for (int i = 0; i < HM_NW; i++) w[i] -= r[i];
         d->counters[HM_STAT_NEWTON_ITERATIONS] += 1.0;
-        double err = scaled_norm(HM_NW, r, w, d->tolerance);
+        err = scaled_norm(HM_NW, r, w, d->tolerance);
         if (err < 1.0) return HM_OK;
         if (!isfinite(err)) return HM_FAIL;
         if (controlled) {
@@ -112,11 +116,17 @@ int hm_newton_stages(hm_instance *inst, double h) {
             if (rate < 0.9 && rate / (1.0 - rate) * err <= 1.0) return HM_OK;
         }
         if (full && err > previous && ++diverging == 2) return HM_FAIL;
-        if (err > (controlled ? SLOW_RATE : 0.25) * previous) {
+        if (rt) {
+            if (err > 0.25 * previous && factorizations < RT_MAX_FACTORIZATIONS) refresh = 1;
+        } else if (err > (controlled ? SLOW_RATE : 0.25) * previous) {
             if (controlled && !fresh) refresh = 1;
             else full = 1;
         }
         previous = err;
+    }
+    if (rt && err < RT_ACCEPT_ERR) {
+        hm_bound_hit(d);
+        return HM_OK;
     }
     return HM_FAIL;
 }
