@@ -97,14 +97,15 @@ static void start_after_event(hm_data *d, const double *m_before) {
  * ends, hm_guard_dip: the step is shortened to it first), retried shorter while the
  * error estimate of the (cut) step exceeds the tolerance (down to step_min) or Newton
  * fails (halved, down to any length). `level` is the controller's step, of which h may
- * be a part. In the real-time mode nothing is retried shorter (no halving, no error
- * estimate), at most RT_MAX_DIPS dips are looked for, and once the doStep's RT_MAX_EVENTS
- * events are located a crossing guard switches its mode at the step's end (a bound hit). */
+ * be a part. In the real-time mode a step is halved only RT_MAX_HALVINGS times per doStep
+ * (each a bound hit), never for its error, at most RT_MAX_DIPS dips are looked for, and once
+ * the doStep's RT_MAX_EVENTS events are located a crossing guard switches its mode at the
+ * step's end (a bound hit). */
 int hm_step_once(hm_instance *inst, double h, double level) {
     hm_data *d = &inst->d;
     double alg[HM_ARR(HM_NZ)];
     int rt = hm_realtime(d), controlled = hm_error_controlled(d);
-    int halvings = 0, dips = 0, max_halvings = rt ? 0 : MAX_HALVINGS;
+    int halvings = 0, dips = 0, max_halvings = rt ? inst->rt_halvings_left : MAX_HALVINGS;
     int max_dips = rt ? (inst->rt_events_left > 0 ? RT_MAX_DIPS : 0) : MAX_DIPS;
     /* x'(0): for the error estimate and the Euler start (h only shrinks in the loop below,
      * so a polynomial that predicts the first try predicts every retry); fixed steps
@@ -116,6 +117,10 @@ int hm_step_once(hm_instance *inst, double h, double level) {
     for (;;) {
         if (hm_try_step(inst, h) != HM_OK) {
             if (++halvings > max_halvings) break;
+            if (rt) {  /* one of the doStep's few halvings */
+                inst->rt_halvings_left--;
+                hm_bound_hit(d);
+            }
             h *= 0.5;
             level = fmin(level, h);
             continue;
@@ -177,7 +182,8 @@ int hm_step_once(hm_instance *inst, double h, double level) {
     }
     if (rt)
         snprintf(inst->msg, HM_MSG, "real-time step: Newton did not converge within %d "
-                 "iterations at t = %.9g s (step %.3g s)", RT_MAX_NEWTON, d->t, h);
+                 "iterations at t = %.9g s (step %.3g s, after the doStep's %d halvings)",
+                 RT_MAX_NEWTON, d->t, h, RT_MAX_HALVINGS);
     else
         snprintf(inst->msg, HM_MSG, "Newton did not converge at t = %.9g s even with step "
                  "%.3g s", d->t, h);

@@ -94,7 +94,8 @@ typedef struct {
     double lu_work[HM_NW * HM_NW];  /* the stage matrix for partial pivoting (dense) */
     double slope[HM_ARR(HM_NX)];  /* x'(t) at the start of the step being solved */
     double sens[HM_ARR(HM_NS_ROWS * HM_NS_COLS)];
-    int rt_events_left;   /* real-time mode: events still located in this doStep */
+    int rt_events_left;   /* real-time mode: events still located in this doStep, */
+    int rt_halvings_left; /* ... and halvings still allowed */
     double y[HM_ARR(HM_NY)];
     double xdot[HM_ARR(HM_NX)];
     char msg[HM_MSG];

@@ -23,6 +23,7 @@
 #define RT_ACCEPT_ERR 1e3        /* a solve stopped at its cap is kept if its last update
                                   * was below RT_ACCEPT_ERR Newton tolerances (0.1 %) */
 #define RT_MAX_EVENTS 2          /* events located per doStep; later switches at step ends */
+#define RT_MAX_HALVINGS 2        /* steps halved per doStep after Newton failed */
 #define RT_MAX_LOCATE_SOLVES 3   /* stage solves locating one event ... */
 #define RT_EVENT_TIME_TOL 1e-6   /* ... to this (s; the default mode: 1e-10 s) */
 #define RT_MAX_ROOT_EVALS 16     /* guard evaluations per root search on a polynomial */
