@@ -57,15 +57,19 @@ def _on_socket(host: str, port: int, role: Callable[[socket.socket], T]) -> T | 
 
 def cmd_realtime(args: argparse.Namespace) -> int:
     """Run a unit with ports paced against the clock, exchanging with a device over UDP."""
+    from hemofmu.realtime.c_runner import COptions, run_patient_c
     from hemofmu.realtime.patient_runner import RunnerConfig, run_patient
 
     config = RunnerConfig(args.rate, args.duration, tuple(args.send.split(",")), args.watchdog,
                           args.handshake_timeout, args.lockstep)
+    options = COptions(args.kernel_realtime == "on", args.spin, args.priority)
     fmu = _unit_fmu(args.unit)
 
     def patient(sock: socket.socket) -> PatientRun:
         print(f"listening on {args.host}:{sock.getsockname()[1]} for a device at "
-              f"{args.rate} Hz")
+              f"{args.rate} Hz ({args.runner} runner)")
+        if args.runner == "c":
+            return run_patient_c(fmu, config, sock, options)
         return run_patient(fmu, config, sock)
 
     run = _on_socket(args.host, args.port, patient)
@@ -74,7 +78,9 @@ def cmd_realtime(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     run.record.save_csv(out / "periods.csv")
-    report = {"ended": run.ended, "rate_hz": args.rate, "counters": run.counters.as_dict(),
+    report = {"ended": run.ended, "rate_hz": args.rate, "runner": args.runner,
+              "kernel_realtime": args.runner == "c" and options.realtime_kernel,
+              "counters": run.counters.as_dict(),
               "timing": run.record.timing_summary(),
               "declaration": run.declaration.encode().decode()}
     (out / "realtime.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -117,6 +123,15 @@ def add_realtime_commands(sub: argparse._SubParsersAction) -> None:
                      help="silence after which the safe state is taken")
     run.add_argument("--lockstep", action="store_true", help="wait for every answer (up to "
                      "the watchdog): the ideal interface")
+    run.add_argument("--runner", choices=("python", "c"), default="python",
+                     help="the paced loop in Python or in C (realtime/c_runner.py)")
+    run.add_argument("--kernel-realtime", choices=("on", "off"), default="on",
+                     help="C runner: the kernel's bounded-cost real-time mode "
+                     "(solver.realtime)")
+    run.add_argument("--spin", type=float, default=100.0, metavar="US",
+                     help="C runner: spin this long before each period's start")
+    run.add_argument("--priority", type=int, default=0, help="C runner: SCHED_FIFO "
+                     "priority (0: the normal scheduler; needs the right to use it)")
     run.add_argument("--out", default="out/realtime")
     run.set_defaults(func=cmd_realtime)
     rig = InterfaceModel()

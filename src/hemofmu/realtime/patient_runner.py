@@ -149,10 +149,12 @@ class _PatientLoop:
         """Period k: wait for its start, take the sample and step (k > 0), send, record."""
         pacer, instance = self.pacer, self.instance
         wake = pacer.wait_for(k)
-        round_trip = np.nan
+        round_trip = step_ns = np.nan
         if k > 0:
             round_trip = self._take_sample(k)
+            before = time.monotonic_ns()
             instance.step_to(k / self.config.rate_hz)
+            step_ns = time.monotonic_ns() - before
         tripped = self.watchdog.tripped
         sent = instance.get(list(self.config.send))
         self.link.send_values(sent, flags=FLAG_SAFE_STATE if tripped else 0)
@@ -163,7 +165,7 @@ class _PatientLoop:
         row[:len(TIMING_COLUMNS)] = (
             instance.time, wake - pacer.scheduled(k), finish - wake, finish - pacer.start_ns,
             missed, self.used_echo >= k - 1 and not tripped, self.used_echo, round_trip,
-            tripped)
+            tripped, step_ns, np.nan, np.nan)
         row[self.record.sent_slice] = sent
         row[self.record.received_slice] = self.current
         self.record.rows = k + 1

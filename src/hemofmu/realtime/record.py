@@ -17,6 +17,9 @@ TIMING_COLUMNS = (
     "echo",  # the patient sequence the used sample answered (-1: none yet)
     "round_trip_ns",  # the used sample's arrival minus the send of the period it answers
     "safe_state",  # 1: the watchdog had tripped, the declared safe inputs were used
+    "step_ns",  # the fmi2DoStep alone
+    "refresh_ns",  # the C runner's split=1: the new inputs' refresh timed apart (else nan)
+    "bound_hits",  # the kernel's solver.realtime_bound_hits after the step (C runner)
 )
 
 
@@ -45,7 +48,7 @@ class PeriodRecord:
     def timing_summary(self) -> dict[str, float]:
         """Percentiles of compute time and wake lateness (us), deadline misses per 1e5."""
         summary: dict[str, float] = {"periods": self.rows}
-        for name in ("compute_ns", "wake_lateness_ns", "round_trip_ns"):
+        for name in ("compute_ns", "step_ns", "wake_lateness_ns", "round_trip_ns"):
             values = self.column(name)
             values = values[np.isfinite(values)] / 1e3
             for label, q in (("p50", 50), ("p99", 99), ("p99.9", 99.9), ("max", 100)):
