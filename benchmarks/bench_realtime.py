@@ -7,6 +7,9 @@ round trip through the emulator (percentiles p50/p99/p99.9/max, us) and deadline
 
     python benchmarks/bench_realtime.py --duration 600            # runner and emulator only
     python benchmarks/bench_realtime.py --duration 600 --load 1   # one CPU-bound process beside
+
+`--runner c` paces the loop in C (realtime/c_runner.py; the kernel in its real-time mode
+unless `--kernel-realtime off`); the JSON is then bench_realtime_c[_load].json.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
 from hemofmu.output.files import json_writer, write_outputs
+from hemofmu.realtime.c_runner import COptions, run_patient_c
 from hemofmu.realtime.handshake import open_socket
 from hemofmu.realtime.patient_runner import RunnerConfig, run_patient
 
@@ -43,8 +47,14 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=600.0, help="seconds")
     parser.add_argument("--rate", type=int, default=1000, help="Hz")
     parser.add_argument("--load", type=int, default=0, help="CPU-bound processes beside")
-    parser.add_argument("--out", default="benchmarks/results")
+    parser.add_argument("--runner", choices=("python", "c"), default="python")
+    parser.add_argument("--kernel-realtime", choices=("on", "off"), default="on",
+                        help="C runner: the kernel's real-time mode")
+    parser.add_argument("--spin", type=float, default=100.0, help="C runner: spin, us")
+    parser.add_argument("--priority", type=int, default=0, help="C runner: SCHED_FIFO")
+    parser.add_argument("--out", default="benchmarks/realtime_results")
     args = parser.parse_args()
+    options = COptions(args.kernel_realtime == "on", args.spin, args.priority)
     patient = kernel_fmu(load_model("lhf_vad_ports", folder=UNITS))
     kernel_fmu(load_model("polvad", folder=UNITS))  # cached before the emulator starts
     port = free_port()
@@ -56,7 +66,9 @@ def main() -> None:
     load_average = os.getloadavg()
     try:
         started = time.monotonic()
-        run = run_patient(patient, RunnerConfig(args.rate, args.duration), sock)
+        config = RunnerConfig(args.rate, args.duration)
+        run = (run_patient_c(patient, config, sock, options) if args.runner == "c"
+               else run_patient(patient, config, sock))
         seconds = time.monotonic() - started
     finally:
         sock.close()
@@ -64,13 +76,17 @@ def main() -> None:
         for process in loads:
             process.terminate()
             process.wait()
-    report = {"rate_hz": args.rate, "duration_s": args.duration, "wall_s_with_startup": seconds,
+    report = {"runner": args.runner, "kernel_realtime": args.runner == "c" and
+              options.realtime_kernel, "spin_us": args.spin, "priority": args.priority,
+              "rate_hz": args.rate, "duration_s": args.duration, "wall_s_with_startup": seconds,
               "cpu_bound_load_processes": args.load, "cores": os.cpu_count(),
-              "load_average_1_5_15_before": load_average, "ended": run.ended,
+              "load_average_1_5_15_before": load_average,
+              "load_average_1_5_15_after": os.getloadavg(), "ended": run.ended,
               "timing": run.record.timing_summary(), "counters": run.counters.as_dict(),
               "targets": {"missed_per_1e5_at_most": 10, "compute_p99.9_us_below":
                           1e6 / args.rate / 3}}
-    name = f"bench_realtime{'_load' if args.load else ''}.json"
+    name = (f"bench_realtime{'_c' if args.runner == 'c' else ''}"
+            f"{'_load' if args.load else ''}.json")
     write_outputs(Path(args.out), {name: json_writer(report)})
     print(json.dumps(report, indent=2))
 
