@@ -9,7 +9,8 @@ round trip through the emulator (percentiles p50/p99/p99.9/max, us) and deadline
     python benchmarks/bench_realtime.py --duration 600 --load 1   # one CPU-bound process beside
 
 `--runner c` paces the loop in C (realtime/c_runner.py; the kernel in its real-time mode
-unless `--kernel-realtime off`); the JSON is then bench_realtime_c[_load].json.
+unless `--kernel-realtime off`); the JSON is then bench_realtime_c[_fifo][_load].json
+(`_fifo`: with `--priority N`, the loop under SCHED_FIFO).
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def main() -> None:
               "targets": {"missed_per_1e5_at_most": 10, "compute_p99.9_us_below":
                           1e6 / args.rate / 3}}
     name = (f"bench_realtime{'_c' if args.runner == 'c' else ''}"
-            f"{'_load' if args.load else ''}.json")
+            f"{'_fifo' if args.priority else ''}{'_load' if args.load else ''}.json")
     write_outputs(Path(args.out), {name: json_writer(report)})
     print(json.dumps(report, indent=2))
 

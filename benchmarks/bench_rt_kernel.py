@@ -3,8 +3,10 @@ runner back to back (no clock, no socket), its inputs replayed from the in-proce
 (fmu/coupling.py, 1 ms exchanges), with the kernel's real-time mode off (the default FMU) and
 on (solver.realtime = 1).
 
-Per unit and mode: the compute time of a period (set the inputs, step, get the outputs) and
-of the step alone, p50/p99/p99.9/max in us; the same with the refresh of the new inputs (the
+Per unit and mode: the compute time of a period (set the inputs, step, get the outputs) on
+the monotonic clock and in CPU time of the runner's thread (which leaves out the time the
+scheduler gave other processes: on a loaded machine the clock's tail is theirs), and of the
+step alone, p50/p99/p99.9/max in us; the same with the refresh of the new inputs (the
 consistent-mode check of hm_refresh, timed by an fmi2GetReal of nothing before the step)
 timed apart; the same with the inputs held (no refresh: what changing inputs cost); the
 kernel's real-time bound hits. The issue's figures are over 10 minutes of periods:
@@ -54,10 +56,12 @@ def unit_figures(fmu: Path, inputs: dict[str, np.ndarray], outputs: list[str], r
         constant = free_run(fmu, held, outputs, rate, periods, options)
         figures[mode] = {
             "compute_us": percentiles(changing, "compute_ns"),
+            "compute_cpu_us": percentiles(changing, "cpu_ns"),
             "step_us": percentiles(changing, "step_ns"),
             "split_refresh_us": percentiles(split, "refresh_ns"),
             "split_step_us": percentiles(split, "step_ns"),
             "inputs_held_compute_us": percentiles(constant, "compute_ns"),
+            "inputs_held_compute_cpu_us": percentiles(constant, "cpu_ns"),
             "bound_hits": float(changing.column("bound_hits")[-1]),
             "wall_s": round(time.monotonic() - started, 1)}
     return figures

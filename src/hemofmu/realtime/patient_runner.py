@@ -149,6 +149,7 @@ class _PatientLoop:
         """Period k: wait for its start, take the sample and step (k > 0), send, record."""
         pacer, instance = self.pacer, self.instance
         wake = pacer.wait_for(k)
+        cpu = time.thread_time_ns()
         round_trip = step_ns = np.nan
         if k > 0:
             round_trip = self._take_sample(k)
@@ -165,7 +166,7 @@ class _PatientLoop:
         row[:len(TIMING_COLUMNS)] = (
             instance.time, wake - pacer.scheduled(k), finish - wake, finish - pacer.start_ns,
             missed, self.used_echo >= k - 1 and not tripped, self.used_echo, round_trip,
-            tripped, step_ns, np.nan, np.nan)
+            tripped, step_ns, np.nan, np.nan, time.thread_time_ns() - cpu)
         row[self.record.sent_slice] = sent
         row[self.record.received_slice] = self.current
         self.record.rows = k + 1

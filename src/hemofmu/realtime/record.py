@@ -20,6 +20,7 @@ TIMING_COLUMNS = (
     "step_ns",  # the fmi2DoStep alone
     "refresh_ns",  # the C runner's split=1: the new inputs' refresh timed apart (else nan)
     "bound_hits",  # the kernel's solver.realtime_bound_hits after the step (C runner)
+    "cpu_ns",  # the compute's CPU time in its thread: without the time others were run
 )
 
 
@@ -48,7 +49,7 @@ class PeriodRecord:
     def timing_summary(self) -> dict[str, float]:
         """Percentiles of compute time and wake lateness (us), deadline misses per 1e5."""
         summary: dict[str, float] = {"periods": self.rows}
-        for name in ("compute_ns", "step_ns", "wake_lateness_ns", "round_trip_ns"):
+        for name in ("compute_ns", "cpu_ns", "step_ns", "wake_lateness_ns", "round_trip_ns"):
             values = self.column(name)
             values = values[np.isfinite(values)] / 1e3
             for label, q in (("p50", 50), ("p99", 99), ("p99.9", 99.9), ("max", 100)):

@@ -98,7 +98,9 @@ static void start_after_event(hm_data *d, const double *m_before) {
  * error estimate of the (cut) step exceeds the tolerance (down to step_min) or Newton
  * fails (halved, down to any length). `level` is the controller's step, of which h may
  * be a part. In the real-time mode a step is halved only RT_MAX_HALVINGS times per doStep
- * (each a bound hit), never for its error, at most RT_MAX_DIPS dips are looked for, and once
+ * (each a bound hit; after them the best Newton iterate is taken if its update is below
+ * RT_LAST_RESORT_ERR, also a bound hit), never for its error, at most RT_MAX_DIPS dips are
+ * looked for, and once
  * the doStep's RT_MAX_EVENTS events are located a crossing guard switches its mode at the
  * step's end (a bound hit). */
 int hm_step_once(hm_instance *inst, double h, double level) {
@@ -116,6 +118,12 @@ int hm_step_once(hm_instance *inst, double h, double level) {
     }
     for (;;) {
         if (hm_try_step(inst, h) != HM_OK) {
+            if (rt && halvings >= max_halvings && inst->rt_best_err < RT_LAST_RESORT_ERR) {
+                hm_bound_hit(d);  /* the last resort: the best iterate, reported */
+                accept(inst, h);
+                d->prev_valid = 0;
+                return hm_consistent_modes(inst);
+            }
             if (++halvings > max_halvings) break;
             if (rt) {  /* one of the doStep's few halvings */
                 inst->rt_halvings_left--;

@@ -96,6 +96,7 @@ typedef struct {
     double sens[HM_ARR(HM_NS_ROWS * HM_NS_COLS)];
     int rt_events_left;   /* real-time mode: events still located in this doStep, */
     int rt_halvings_left; /* ... and halvings still allowed */
+    double rt_best_err;   /* the smallest update of the last failed real-time Newton solve */
     double y[HM_ARR(HM_NY)];
     double xdot[HM_ARR(HM_NX)];
     char msg[HM_MSG];

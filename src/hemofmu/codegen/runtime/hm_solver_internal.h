@@ -22,6 +22,8 @@
 #define RT_MAX_FACTORIZATIONS 2  /* stage-Jacobian factorisations per solve */
 #define RT_ACCEPT_ERR 1e3        /* a solve stopped at its cap is kept if its last update
                                   * was below RT_ACCEPT_ERR Newton tolerances (0.1 %) */
+#define RT_LAST_RESORT_ERR 1e5   /* after the halvings: its best iterate, if below this (10 %;
+                                  * the valve kinks' 2-cycles, measured 1e4-2.5e4) */
 #define RT_MAX_EVENTS 2          /* events located per doStep; later switches at step ends */
 #define RT_MAX_HALVINGS 2        /* steps halved per doStep after Newton failed */
 #define RT_MAX_LOCATE_SOLVES 3   /* stage solves locating one event ... */

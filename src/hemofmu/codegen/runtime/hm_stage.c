@@ -86,11 +86,14 @@ static int lu_usable(const hm_data *d, double h) {
  * factorisation once and only then switches to full Newton. In the real-time mode the solve
  * stops after RT_MAX_NEWTON iterations with at most RT_MAX_FACTORIZATIONS factorisations
  * (a slow contraction refreshes it, never full Newton); a solve stopped there is kept, and
- * counted as a bound hit, if its last update was below RT_ACCEPT_ERR tolerances. */
+ * counted as a bound hit, if its last update was below RT_ACCEPT_ERR tolerances; else it
+ * fails with the iterate of the smallest update in inst->stage_w, that update in
+ * inst->rt_best_err (hm_step_once's last resort). */
 int hm_newton_stages(hm_instance *inst, double h) {
     hm_data *d = &inst->d;
-    double *w = inst->stage_w, *r = inst->stage_r;
+    double *w = inst->stage_w, *r = inst->stage_r, best[HM_NW];
     double previous = INFINITY, err = INFINITY;
+    inst->rt_best_err = INFINITY;
     int full = 0, refresh = 0, fresh = 0, diverging = 0, factorizations = 0;
     int controlled = hm_error_controlled(d), rt = hm_realtime(d);
     for (int it = 0; it < (rt ? RT_MAX_NEWTON : 2 * MAX_NEWTON); it++) {
@@ -110,6 +113,10 @@ int hm_newton_stages(hm_instance *inst, double h) {
         err = scaled_norm(HM_NW, r, w, d->tolerance);
         if (err < 1.0) return HM_OK;
         if (!isfinite(err)) return HM_FAIL;
+        if (rt && err < inst->rt_best_err) {
+            inst->rt_best_err = err;
+            memcpy(best, w, sizeof best);
+        }
         if (controlled) {
             double rate = it > 0 ? err / previous : fmax(d->contraction, RATE_FLOOR);
             if (it > 0) d->contraction = rate;
@@ -128,6 +135,7 @@ int hm_newton_stages(hm_instance *inst, double h) {
         hm_bound_hit(d);
         return HM_OK;
     }
+    if (rt && isfinite(inst->rt_best_err)) memcpy(w, best, sizeof best);
     return HM_FAIL;
 }
 

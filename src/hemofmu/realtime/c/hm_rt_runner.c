@@ -30,7 +30,7 @@
 #define MAX_VRS RT_MAX_VALUES
 /* realtime/record.py TIMING_COLUMNS, in order */
 enum { T_T, T_WAKE, T_COMPUTE, T_SENT, T_MISSED, T_FRESH, T_ECHO, T_ROUND_TRIP, T_SAFE,
-       T_STEP, T_REFRESH, T_BOUNDS, N_TIMING };
+       T_STEP, T_REFRESH, T_BOUNDS, T_CPU, N_TIMING };
 
 typedef struct {
     const char *so, *guid, *resources, *record, *summary, *free_inputs, *peer_host;
@@ -43,6 +43,13 @@ typedef struct {
 } rt_config;
 
 static volatile sig_atomic_t stop_signal = 0;
+
+/* this thread's CPU time, ns: a period's compute without the time the scheduler gave others */
+static int64_t cpu_ns(void) {
+    struct timespec now;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &now);
+    return (int64_t)now.tv_sec * 1000000000LL + now.tv_nsec;
+}
 static void on_signal(int number) { stop_signal = number; }
 
 static int parse_vrs(const char *text, fmi2ValueReference *vrs, double *values) {
@@ -194,6 +201,7 @@ static int period(rt_loop *L, long k) {
     int64_t wake = cfg->free_inputs ? rt_now_ns() : wait_until(scheduled, cfg->spin_ns);
     double round_trip = NAN, step_ns = NAN, refresh_ns = NAN, out[MAX_VRS + 1];
     double *row = L->table + k * L->ncols;
+    int64_t cpu = cpu_ns();
     if (L->link) L->link->period = k;
     if (k > 0) {
         round_trip = take_sample(L, k);
@@ -218,13 +226,14 @@ static int period(rt_loop *L, long k) {
     fmu->get_real(fmu->c, vrs, (size_t)(cfg->n_send + cfg->has_stat), out);
     if (L->link) rt_send_values(L->link, out, cfg->n_send, L->tripped ? RT_FLAG_SAFE_STATE : 0);
     int64_t finish = rt_now_ns();
+    cpu = cpu_ns() - cpu;
     int missed = !cfg->free_inputs && finish > scheduled + period_ns;
     if (missed) L->link->counters[C_missed_deadlines]++;
     double timing[N_TIMING] = {
         (double)k / cfg->rate, (double)(wake - scheduled), (double)(finish - wake),
         (double)(finish - L->start), missed, L->used_echo >= k - 1 && !L->tripped,
         (double)L->used_echo, round_trip, L->tripped, step_ns, refresh_ns,
-        cfg->has_stat ? out[cfg->n_send] : NAN};
+        cfg->has_stat ? out[cfg->n_send] : NAN, (double)cpu};
     memcpy(row, timing, sizeof timing);
     memcpy(row + N_TIMING, out, 8 * (size_t)cfg->n_send);
     memcpy(row + N_TIMING + cfg->n_send, L->current, 8 * (size_t)cfg->n_inputs);
