@@ -10,7 +10,7 @@ round trip through the emulator (percentiles p50/p99/p99.9/max, us) and deadline
 
 `--runner c` paces the loop in C (realtime/c_runner.py; the kernel in its real-time mode
 unless `--kernel-realtime off`); the JSON is then bench_realtime_c[_fifo][_load].json
-(`_fifo`: with `--priority N`, the loop under SCHED_FIFO).
+(`_fifo`: with `--priority N`, the C loop and the emulator under SCHED_FIFO).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from hemofmu.model.scenarios import UNITS
 from hemofmu.output.files import json_writer, write_outputs
 from hemofmu.realtime.c_runner import COptions, run_patient_c
 from hemofmu.realtime.handshake import open_socket
+from hemofmu.realtime.pacing import fifo_priority
 from hemofmu.realtime.patient_runner import RunnerConfig, run_patient
 
 BUSY_LOOP = "while True: pass"
@@ -52,7 +53,8 @@ def main() -> None:
     parser.add_argument("--kernel-realtime", choices=("on", "off"), default="on",
                         help="C runner: the kernel's real-time mode")
     parser.add_argument("--spin", type=float, default=100.0, help="C runner: spin, us")
-    parser.add_argument("--priority", type=int, default=0, help="C runner: SCHED_FIFO")
+    parser.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority of the "
+                        "C runner and the emulator (0: the normal scheduler)")
     parser.add_argument("--out", default="benchmarks/realtime_results")
     args = parser.parse_args()
     options = COptions(args.kernel_realtime == "on", args.spin, args.priority)
@@ -63,11 +65,14 @@ def main() -> None:
     loads = [subprocess.Popen([sys.executable, "-c", BUSY_LOOP]) for _ in range(args.load)]
     emulator = subprocess.Popen([sys.executable, "-m", "hemofmu.cli", "device-emulator",
                                  "--runner", f"127.0.0.1:{port}", "--rate", str(args.rate),
-                                 "--pressure-lag", "0", "--probe-lag", "0", "--quiet"])
+                                 "--pressure-lag", "0", "--probe-lag", "0",
+                                 "--priority", str(args.priority), "--quiet"])
     load_average = os.getloadavg()
     try:
         started = time.monotonic()
         config = RunnerConfig(args.rate, args.duration)
+        if args.runner == "python":  # the C runner asks for its own
+            fifo_priority(args.priority)
         run = (run_patient_c(patient, config, sock, options) if args.runner == "c"
                else run_patient(patient, config, sock))
         seconds = time.monotonic() - started

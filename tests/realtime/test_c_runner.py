@@ -1,5 +1,6 @@
 """The paced patient loop in C (realtime/c_runner.py, realtime/c/): a short paced run against
-the emulated POLVAD (completion and counters, no timing asserted), the link's policies on
+the emulated POLVAD (completion and counters, no timing asserted), the ideal interface
+against the in-process coupling (the kernel's default solver), the link's policies on
 bad, out-of-order and foreign datagrams and the watchdog, a stop on SIGINT, and the
 clock-free run the kernel benchmark uses."""
 
@@ -14,12 +15,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hemofmu.fmu.coupling import Fmus, run_coupled
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS
 from hemofmu.realtime.c_runner import COptions, free_run, run_patient_c
 from hemofmu.realtime.declaration import Declaration
-from hemofmu.realtime.device_emulator import DeviceConfig, InterfaceModel, run_device
+from hemofmu.realtime.device_emulator import (
+    IDEAL_INTERFACE,
+    DeviceConfig,
+    InterfaceModel,
+    run_device,
+)
 from hemofmu.realtime.handshake import open_socket, request
 from hemofmu.realtime.link import Counters
 from hemofmu.realtime.patient_runner import PatientRun, RunnerConfig
@@ -72,6 +79,28 @@ def test_c_paced_run_against_the_emulator_completes(fmus) -> None:
     assert 0.0 < np.mean(pressures[:, 0]) < np.mean(pressures[:, 1])  # P_la below P_as
     assert np.all(np.isfinite(record.column("step_ns")[1:]))
     assert np.all(np.isfinite(record.column("bound_hits")))  # the kernel's counter, read
+
+
+def test_c_loop_with_the_ideal_interface_reproduces_the_in_process_coupling(fmus) -> None:
+    duration, rate = 0.6, 1000
+    patient_socket, device_socket = open_socket("127.0.0.1", 0), open_socket("127.0.0.1", 0)
+    device: dict[str, Counters] = {}
+    config = RunnerConfig(rate_hz=rate, duration_s=duration, lockstep=True, watchdog_s=2.0)
+    device_config = DeviceConfig(patient_socket.getsockname(), rate, IDEAL_INTERFACE)
+    thread = threading.Thread(target=lambda: device.setdefault(
+        "counters", run_device(fmus[1], device_config, device_socket)))
+    thread.start()
+    run = run_patient_c(fmus[0], config, patient_socket, COptions(realtime_kernel=False))
+    thread.join(timeout=10.0)
+    patient_socket.close()
+    device_socket.close()
+    periods = round(duration * rate) + 1
+    assert run.record.rows == periods and run.counters.held == 0
+    assert device["counters"].received == periods and run.counters.received == periods - 1
+    coupled = run_coupled(Fmus(fmus[0], fmus[1], monolithic=fmus[0]), duration, 1 / rate, 1)
+    for name in ("P_la", "P_as"):
+        assert np.allclose(run.record.column(f"sent.{name}"), coupled[name], rtol=1e-9,
+                           atol=0.0), name
 
 
 def datagram(sequence: int, values: tuple[float, ...], echo: int = 0) -> bytes:

@@ -1,5 +1,6 @@
 """The `hemofmu realtime` and `hemofmu device-emulator` commands: a short loop over loopback
-through the command line, bad input (exit 2), no device (exit 1)."""
+through the command line (the Python and the C runner), bad input (exit 2), no device
+(exit 1)."""
 
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def test_runner_and_emulator_through_the_command_line(tmp_path: Path) -> None:
+@pytest.mark.parametrize("runner", ["python", "c"])
+def test_runner_and_emulator_through_the_command_line(runner: str, tmp_path: Path) -> None:
     port = str(free_port())
     codes: dict[str, int] = {}
     device = threading.Thread(target=lambda: codes.setdefault("device", main(
@@ -29,15 +31,16 @@ def test_runner_and_emulator_through_the_command_line(tmp_path: Path) -> None:
          "0.001", "--quiet"])))
     device.start()
     codes["runner"] = main(["realtime", "--port", port, "--rate", "500", "--duration", "1",
-                            "--out", str(tmp_path), "--quiet"])
+                            "--runner", runner, "--out", str(tmp_path), "--quiet"])
     device.join(timeout=10.0)
     assert codes == {"runner": 0, "device": 0}
     report = json.loads((tmp_path / "realtime.json").read_text())
     assert report["ended"] == "completed" and report["counters"]["sent"] == 501
     assert report["counters"]["received"] > 0 and report["timing"]["periods"] == 501
+    assert report["runner"] == runner and report["kernel_realtime"] == (runner == "c")
     with (tmp_path / "periods.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == 501 and {"sent.P_la", "received.Q_vad_outlet"} <= set(rows[0])
+    assert len(rows) == 501 and {"sent.P_la", "received.Q_vad_outlet", "cpu_ns"} <= set(rows[0])
 
 
 @pytest.mark.parametrize(("argv", "message"), [

@@ -34,6 +34,7 @@ import numpy as np
 
 from hemofmu.codegen.build import BuildError, compiler_version
 from hemofmu.codegen.cache import cache_folder
+from hemofmu.errors import InputError
 from hemofmu.fmu.instance import FmuInstance
 from hemofmu.realtime.handshake import accept_peer
 from hemofmu.realtime.link import LOG, Counters
@@ -43,6 +44,7 @@ from hemofmu.realtime.record import PeriodRecord
 SOURCES = Path(__file__).parent / "c"
 CFLAGS = ("-O2", "-Wall", "-Wextra", "-std=c99", "-D_GNU_SOURCE")
 BOUND_HITS = "solver.realtime_bound_hits"
+MAX_VALUES = 64  # values per datagram each way (hm_rt_link.h RT_MAX_VALUES)
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,11 @@ def _shared_object(instance: FmuInstance) -> tuple[str, str]:
 
 def _arguments(instance: FmuInstance, send: list[str], inputs: list[str], periods: int,
                options: COptions) -> list[str]:
+    """The C runner's key=value arguments but the socket's and the mode's."""
+    for what, names in (("--send", send), ("inputs", inputs)):
+        if len(names) > MAX_VALUES:
+            raise InputError(str(instance.description.modelName), what, f"{len(names)} "
+                             f"values: the C runner takes at most {MAX_VALUES} each way")
     so, resources = _shared_object(instance)
     vr = instance.vr
     start = f"{vr['solver.realtime']}:1" if options.realtime_kernel else ""
@@ -212,9 +219,11 @@ def free_run(fmu: Path, inputs: dict[str, np.ndarray], outputs: list[str], rate_
             arguments = [*_arguments(instance, outputs, names, periods, options),
                          f"free={folder / 'in.f64'}", f"rate={rate_hz}", f"split={int(split)}"]
             with _Signals().installed() as signals:
-                table, _ = _run_program(arguments, folder, len(record.columns), signals)
+                table, fields = _run_program(arguments, folder, len(record.columns), signals)
     finally:
         instance.close()
+    if fields["ended"] != "completed":
+        raise RuntimeError(f"the replay of {fmu.name} ended early: {fields['ended']}")
     record.table[:len(table)] = table
     record.rows = len(table)
     return record

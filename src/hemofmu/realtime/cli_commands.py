@@ -92,12 +92,15 @@ def cmd_realtime(args: argparse.Namespace) -> int:
 def cmd_device_emulator(args: argparse.Namespace) -> int:
     """The POLVAD unit behind the emulated hydraulic interface, answering a runner."""
     from hemofmu.realtime.device_emulator import DeviceConfig, InterfaceModel, run_device
+    from hemofmu.realtime.pacing import fifo_priority
 
     interface = InterfaceModel(args.pressure_lag, args.probe_lag, args.delay, args.jitter,
                                args.seed)
     config = DeviceConfig(args.runner, args.rate, interface, args.watchdog,
                           args.handshake_timeout)
     fmu = _unit_fmu(args.unit)
+    if args.priority:
+        print(f"device emulator under {fifo_priority(args.priority)}")
     counters = _on_socket(args.host, 0, lambda sock: run_device(fmu, config, sock))
     if counters is None:
         return 1
@@ -148,4 +151,6 @@ def add_realtime_commands(sub: argparse._SubParsersAction) -> None:
                      help="uniform extra delay in [0, S]")
     dev.add_argument("--seed", type=int, default=0)
     dev.add_argument("--watchdog", type=float, default=2.0, metavar="S")
+    dev.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority (0: the "
+                     "normal scheduler; needs the right to use it)")
     dev.set_defaults(func=cmd_device_emulator)

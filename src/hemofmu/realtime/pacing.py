@@ -14,6 +14,7 @@ collection pause can fall into a period. It is re-enabled afterwards.
 from __future__ import annotations
 
 import gc
+import os
 import signal
 import threading
 import time
@@ -88,3 +89,15 @@ class Pacer:
         if remaining > 0:
             time.sleep(remaining * 1e-9)
         return time.monotonic_ns()
+
+
+def fifo_priority(priority: int) -> str:
+    """Ask for SCHED_FIFO at `priority` for this process (0: leave the normal scheduler);
+    the scheduler it then runs under."""
+    if priority <= 0:
+        return "SCHED_OTHER"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError):
+        return "SCHED_OTHER (SCHED_FIFO refused)"
+    return "SCHED_FIFO"

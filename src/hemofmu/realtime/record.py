@@ -47,7 +47,8 @@ class PeriodRecord:
         return path
 
     def timing_summary(self) -> dict[str, float]:
-        """Percentiles of compute time and wake lateness (us), deadline misses per 1e5."""
+        """Percentiles of compute time, wake lateness and round trip (us), the kernel's
+        real-time bound hits (C runner), deadline misses per 1e5."""
         summary: dict[str, float] = {"periods": self.rows}
         for name in ("compute_ns", "cpu_ns", "step_ns", "wake_lateness_ns", "round_trip_ns"):
             values = self.column(name)
@@ -55,6 +56,9 @@ class PeriodRecord:
             for label, q in (("p50", 50), ("p99", 99), ("p99.9", 99.9), ("max", 100)):
                 key = f"{name.removesuffix('_ns')}_{label}_us"
                 summary[key] = float(np.percentile(values, q)) if values.size else float("nan")
+        hits = self.column("bound_hits")
+        hits = hits[np.isfinite(hits)]
+        summary["kernel_bound_hits"] = float(hits[-1]) if hits.size else float("nan")
         misses = float(np.nansum(self.column("missed")))
         summary["missed_per_1e5"] = misses / max(self.rows, 1) * 1e5
         return summary
