@@ -71,10 +71,12 @@ def main() -> None:
     try:
         started = time.monotonic()
         config = RunnerConfig(args.rate, args.duration)
-        if args.runner == "python":  # the C runner asks for its own
-            fifo_priority(args.priority)
-        run = (run_patient_c(patient, config, sock, options) if args.runner == "c"
-               else run_patient(patient, config, sock))
+        if args.runner == "c":
+            run = run_patient_c(patient, config, sock, options)
+        else:  # the C runner asks for its own scheduler
+            scheduling = fifo_priority(args.priority)
+            run = run_patient(patient, config, sock)
+            run.scheduling = scheduling
         seconds = time.monotonic() - started
     finally:
         sock.close()
@@ -84,6 +86,7 @@ def main() -> None:
             process.wait()
     report = {"runner": args.runner, "kernel_realtime": args.runner == "c" and
               options.realtime_kernel, "spin_us": args.spin, "priority": args.priority,
+              "scheduling": run.scheduling,
               "rate_hz": args.rate, "duration_s": args.duration, "wall_s_with_startup": seconds,
               "cpu_bound_load_processes": args.load, "cores": os.cpu_count(),
               "load_average_1_5_15_before": load_average,

@@ -173,16 +173,17 @@ def run_patient_c(fmu: Path, config: RunnerConfig, sock: socket.socket,
     instance = FmuInstance(fmu, "patient")
     with _Signals().installed() as signals:
         try:
-            run, scheduling = _handshake_and_loop(instance, config, sock, options, signals)
+            run = _handshake_and_loop(instance, config, sock, options, signals)
         finally:
             instance.close()
-    LOG.info("C patient run %s after %d periods (%s)", run.ended, run.record.rows, scheduling)
+    LOG.info("C patient run %s after %d periods (%s)", run.ended, run.record.rows,
+             run.scheduling)
     return run
 
 
 def _handshake_and_loop(instance: FmuInstance, config: RunnerConfig, sock: socket.socket,
-                        options: COptions, signals: _Signals) -> tuple[PatientRun, str]:
-    """The handshake in Python, then the C loop; the run and the scheduler it ran under."""
+                        options: COptions, signals: _Signals) -> PatientRun:
+    """The handshake in Python, then the C loop."""
     declaration = patient_declaration(instance, config)
     inputs = [name for name, _ in declaration.to_patient]
     runner_binary()  # built (if not cached) before the handshake starts the device's clock
@@ -199,8 +200,8 @@ def _handshake_and_loop(instance: FmuInstance, config: RunnerConfig, sock: socke
                                      (sock.fileno(),))
     record.table[:len(table)] = table
     record.rows = len(table)
-    run = PatientRun(record, _counters(fields, handshake), declaration, fields["ended"], inputs)
-    return run, fields["scheduling"]
+    return PatientRun(record, _counters(fields, handshake), declaration, fields["ended"],
+                      inputs, fields["scheduling"])
 
 
 def free_run(fmu: Path, inputs: dict[str, np.ndarray], outputs: list[str], rate_hz: int,

@@ -80,6 +80,7 @@ def cmd_realtime(args: argparse.Namespace) -> int:
     run.record.save_csv(out / "periods.csv")
     report = {"ended": run.ended, "rate_hz": args.rate, "runner": args.runner,
               "kernel_realtime": args.runner == "c" and options.realtime_kernel,
+              "scheduling": run.scheduling,
               "counters": run.counters.as_dict(),
               "timing": run.record.timing_summary(),
               "declaration": run.declaration.encode().decode()}

@@ -60,6 +60,7 @@ class PatientRun:
     declaration: Declaration
     ended: str = "completed"
     inputs: list[str] = field(default_factory=list)
+    scheduling: str = ""  # the scheduler the C loop ran under ("" for the Python loop)
 
 
 def patient_declaration(instance: FmuInstance, config: RunnerConfig) -> Declaration:
