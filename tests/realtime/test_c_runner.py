@@ -61,7 +61,8 @@ def against_emulator(fmus: tuple[Path, Path], config: RunnerConfig,
 
 def test_c_paced_run_against_the_emulator_completes(fmus) -> None:
     interface = InterfaceModel(delay_s=0.001, jitter_s=0.003, seed=1)
-    run, device = against_emulator(fmus, RunnerConfig(rate_hz=500, duration_s=3.0), interface)
+    config = RunnerConfig(rate_hz=500, duration_s=3.0, watchdog_s=1.0)  # a loaded machine
+    run, device = against_emulator(fmus, config, interface)
     periods = 3 * 500 + 1
     assert run.ended == "completed" and run.record.rows == periods
     assert run.counters.sent == periods

@@ -125,11 +125,12 @@ int hm_step_once(hm_instance *inst, double h, double level) {
                 return hm_consistent_modes(inst);
             }
             if (++halvings > max_halvings) break;
-            if (rt) {  /* one of the doStep's few halvings */
+            h *= 0.5;
+            if (rt) {  /* one of the doStep's few halvings: its rest keeps the shorter step */
                 inst->rt_halvings_left--;
+                inst->rt_step_cap = fmin(inst->rt_step_cap, h);
                 hm_bound_hit(d);
             }
-            h *= 0.5;
             level = fmin(level, h);
             continue;
         }

@@ -8,11 +8,11 @@
  * stage solve is capped (RT_MAX_NEWTON iterations, RT_MAX_FACTORIZATIONS factorisations),
  * event location too (RT_MAX_LOCATE_SOLVES solves to RT_EVENT_TIME_TOL, RT_MAX_ROOT_EVALS
  * guard evaluations per search), the algebraics' Newton (RT_MAX_Z_NEWTON); a step whose
- * Newton fails is halved at most RT_MAX_HALVINGS times per doStep, none is retried for its
- * error. A bound reached is counted in
+ * Newton fails is halved, at most RT_MAX_HALVINGS times per doStep, and the rest of the
+ * doStep keeps the shorter step; none is retried for its error. A bound reached is counted in
  * solver.realtime_bound_hits and the step goes on; a step that cannot be kept (Newton's
  * last update above RT_ACCEPT_ERR tolerances, a non-finite value) fails the doStep with a
- * message (fmi2Discard). So a doStep takes at most n + RT_MAX_EVENTS + RT_MAX_HALVINGS
+ * message (fmi2Discard). So a doStep takes at most 2^RT_MAX_HALVINGS n + RT_MAX_EVENTS
  * steps of at most 2 + RT_MAX_LOCATE_SOLVES stage solves each (and RT_MAX_HALVINGS failed
  * ones), fixed in advance; the measured distribution
  * is in benchmarks/bench_rt_kernel.py.
@@ -28,9 +28,10 @@ int hm_rt_advance(hm_instance *inst, double t_end) {
     d->ahead = 0;
     inst->rt_events_left = RT_MAX_EVENTS;
     inst->rt_halvings_left = RT_MAX_HALVINGS;
+    inst->rt_step_cap = d->step_max;
     while (t_end - d->t > reached) {
         double left = t_end - d->t;
-        double pieces = ceil(left / d->step_max - 1e-9);
+        double pieces = ceil(left / inst->rt_step_cap - 1e-9);
         double h = left / fmax(pieces, 1.0);
         if (hm_step_once(inst, h, h) != HM_OK) return HM_FAIL;
         d->last_good_t = d->t;

@@ -95,7 +95,8 @@ typedef struct {
     double slope[HM_ARR(HM_NX)];  /* x'(t) at the start of the step being solved */
     double sens[HM_ARR(HM_NS_ROWS * HM_NS_COLS)];
     int rt_events_left;   /* real-time mode: events still located in this doStep, */
-    int rt_halvings_left; /* ... and halvings still allowed */
+    int rt_halvings_left; /* ... and halvings still allowed; */
+    double rt_step_cap;   /* ... the longest step (step_max, halved by each halving) */
     double rt_best_err;   /* the smallest update of the last failed real-time Newton solve */
     double y[HM_ARR(HM_NY)];
     double xdot[HM_ARR(HM_NX)];

@@ -25,7 +25,7 @@
 #define RT_LAST_RESORT_ERR 1e5   /* after the halvings: its best iterate, if below this (10 %;
                                   * the valve kinks' 2-cycles, measured 1e4-2.5e4) */
 #define RT_MAX_EVENTS 2          /* events located per doStep; later switches at step ends */
-#define RT_MAX_HALVINGS 2        /* steps halved per doStep after Newton failed */
+#define RT_MAX_HALVINGS 3        /* steps halved per doStep after Newton failed */
 #define RT_MAX_LOCATE_SOLVES 3   /* stage solves locating one event ... */
 #define RT_EVENT_TIME_TOL 1e-6   /* ... to this (s; the default mode: 1e-10 s) */
 #define RT_MAX_ROOT_EVALS 16     /* guard evaluations per root search on a polynomial */

@@ -85,7 +85,9 @@ static int lu_usable(const hm_data *d, double h) {
  * control on, a slow contraction (above SLOW_RATE, not 0.25) first refreshes the
  * factorisation once and only then switches to full Newton. In the real-time mode the solve
  * stops after RT_MAX_NEWTON iterations with at most RT_MAX_FACTORIZATIONS factorisations
- * (a slow contraction refreshes it, never full Newton); a solve stopped there is kept, and
+ * (a slow contraction refreshes it, never full Newton; an iterate that did not halve the
+ * last update takes half of its own, which breaks the 2-cycles Newton falls into at the
+ * ventricle's kR kink); a solve stopped there is kept, and
  * counted as a bound hit, if its last update was below RT_ACCEPT_ERR tolerances; else it
  * fails with the iterate of the smallest update in inst->stage_w, that update in
  * inst->rt_best_err (hm_step_once's last resort). */
@@ -112,7 +114,7 @@ int hm_newton_stages(hm_instance *inst, double h) {
         d->counters[HM_STAT_NEWTON_ITERATIONS] += 1.0;
         err = scaled_norm(HM_NW, r, w, d->tolerance);
         if (err < 1.0) return HM_OK;
-        if (!isfinite(err)) return HM_FAIL;
+        if (!isfinite(err)) break;
         if (rt && err < inst->rt_best_err) {
             inst->rt_best_err = err;
             memcpy(best, w, sizeof best);
@@ -125,6 +127,8 @@ int hm_newton_stages(hm_instance *inst, double h) {
         if (full && err > previous && ++diverging == 2) return HM_FAIL;
         if (rt) {
             if (err > 0.25 * previous && factorizations < RT_MAX_FACTORIZATIONS) refresh = 1;
+            if (err > 0.5 * previous)  /* not contracting (a kink's 2-cycle): half the update */
+                for (int i = 0; i < HM_NW; i++) w[i] += 0.5 * r[i];
         } else if (err > (controlled ? SLOW_RATE : 0.25) * previous) {
             if (controlled && !fresh) refresh = 1;
             else full = 1;
@@ -136,7 +140,7 @@ int hm_newton_stages(hm_instance *inst, double h) {
         return HM_OK;
     }
     if (rt && isfinite(inst->rt_best_err)) memcpy(w, best, sizeof best);
-    return HM_FAIL;
+    return HM_FAIL;  /* not converged, or not finite */
 }
 
 /* value at theta (in units of the last step) of the last step's collocation polynomial
