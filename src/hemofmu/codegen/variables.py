@@ -42,9 +42,9 @@ SOLVER_SETTINGS = tuple(SolverSetting(*fields) for fields in (
     ("solver.error_tolerance", "1", 1e-3, "local error tolerance of the step-size control "
      "(relative; absolute times each state's typical magnitude: 100 ml/s for flows, else 1)"),
     ("solver.realtime", "1", 0.0, "1: bounded-cost real-time stepping (fixed steps of at most "
-     "solver.step_max ending on every communication point, capped Newton iterations and "
-     "event location, no halving; bounds reached are counted in solver.realtime_bound_hits); "
-     "0: off", True),
+     "solver.step_max ending on every communication point; capped Newton iterations, "
+     "halvings and event location; bounds reached are counted in "
+     "solver.realtime_bound_hits); 0: off", True),
 ))
 SETTINGS = {setting.name: setting for setting in SOLVER_SETTINGS}
 # (lower, upper): the lower step bound must not exceed the upper. Checked by fmi2SetReal
@@ -62,9 +62,9 @@ SOLVER_STATISTICS = (
     ("solver.residual_evaluations", "stage and algebraic residual evaluations since "
      "initialization"),
     ("solver.realtime_bound_hits", "real-time mode: bounds reached and accepted since "
-     "initialization (a Newton solve stopped at its cap, an event not located to 1e-6 s "
-     "within its capped search, a mode switch left unlocated after the events allowed per "
-     "communication step)"),
+     "initialization (a Newton solve stopped at its cap, a halving, a best iterate kept after "
+     "the halvings, an event not located to 1e-6 s within its capped search, a mode switch "
+     "left unlocated after the events allowed per communication step)"),
 )
 
 
