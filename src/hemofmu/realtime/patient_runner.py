@@ -60,6 +60,7 @@ class PatientRun:
     declaration: Declaration
     ended: str = "completed"
     inputs: list[str] = field(default_factory=list)
+    scheduling: str = ""  # the scheduler the C loop ran under ("" for the Python loop)
 
 
 def patient_declaration(instance: FmuInstance, config: RunnerConfig) -> Declaration:
@@ -149,10 +150,13 @@ class _PatientLoop:
         """Period k: wait for its start, take the sample and step (k > 0), send, record."""
         pacer, instance = self.pacer, self.instance
         wake = pacer.wait_for(k)
-        round_trip = np.nan
+        cpu = time.thread_time_ns()
+        round_trip = step_ns = np.nan
         if k > 0:
             round_trip = self._take_sample(k)
+            before = time.monotonic_ns()
             instance.step_to(k / self.config.rate_hz)
+            step_ns = time.monotonic_ns() - before
         tripped = self.watchdog.tripped
         sent = instance.get(list(self.config.send))
         self.link.send_values(sent, flags=FLAG_SAFE_STATE if tripped else 0)
@@ -163,7 +167,7 @@ class _PatientLoop:
         row[:len(TIMING_COLUMNS)] = (
             instance.time, wake - pacer.scheduled(k), finish - wake, finish - pacer.start_ns,
             missed, self.used_echo >= k - 1 and not tripped, self.used_echo, round_trip,
-            tripped)
+            tripped, step_ns, np.nan, np.nan, time.thread_time_ns() - cpu)
         row[self.record.sent_slice] = sent
         row[self.record.received_slice] = self.current
         self.record.rows = k + 1
