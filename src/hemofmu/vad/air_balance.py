@@ -27,7 +27,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 DRIFT_GAIN = 0.5  # of the drift rate seen between two anchors, taken per anchor
+OFFSET_WINDOW = 24  # samples at least, from a stop to its phase's end, to read an offset
+OFFSET_ENDS = 5  # samples averaged at each end of that window
 
 
 @dataclass(frozen=True)
@@ -130,3 +134,20 @@ class AirBalance:
     def volume(self, pressure: float, raw: float) -> float:
         """V_gas (ml) at an absolute pressure (mmHg) and raw integral (mmHg*ml)."""
         return (raw + self.offset) / pressure
+
+
+def offset_flow(times: np.ndarray, pressures: np.ndarray, raws: np.ndarray, drift: float,
+                volume: float) -> float | None:
+    """The flow (ml/s) that does not stay in V_gas = `volume` (ml) while the membrane rests
+    at a stop, from the balance's samples (s, absolute mmHg, raw integral mmHg*ml; `drift`
+    the balance's drift rate mmHg*ml/s): at the stop V_gas is constant, so the air delivered
+    is volume * (P_b - P_a) and the rest, per mean pressure and time, is the sensor's offset
+    (or a leak). The compression flow of a pressure still on its way to the plateau is not
+    an offset. None for fewer than OFFSET_WINDOW samples."""
+    if len(times) < OFFSET_WINDOW:
+        return None
+    ends = slice(0, OFFSET_ENDS), slice(-OFFSET_ENDS, None)
+    (t_a, t_b), (p_a, p_b), (r_a, r_b) = ((float(np.mean(x[e])) for e in ends)
+                                          for x in (times, pressures, raws))
+    delivered = r_b - r_a + drift * (t_b - t_a)
+    return (delivered - volume * (p_b - p_a)) / (float(np.mean(pressures)) * (t_b - t_a))

@@ -41,7 +41,13 @@ import numpy as np
 
 from hemofmu.errors import InputError
 from hemofmu.fmu.pump_controller import BeatReading
-from hemofmu.vad.air_balance import AirBalance, Stop, StopDetector, StopSettings
+from hemofmu.vad.air_balance import (
+    AirBalance,
+    Stop,
+    StopDetector,
+    StopSettings,
+    offset_flow,
+)
 from hemofmu.vad.plausibility import PlausibilityLimits, plausible
 from hemofmu.vad.sensor_set import SensorSet
 
@@ -97,7 +103,7 @@ class _Beat:
     raws: list[float] = field(default_factory=list)
     times: list[float] = field(default_factory=list)  # s, of the balance's samples
     stops: dict[str, Stop] = field(default_factory=dict)
-    collapses: list[float] = field(default_factory=list)  # mean flow of every collapse, ml/s
+    collapses: list[tuple[str, Stop]] = field(default_factory=list)  # every one, by phase
 
 
 class BeatEstimator:
@@ -153,8 +159,8 @@ class BeatEstimator:
         self.beat.times.append(time)
         if stop is None:
             return
-        self.beat.collapses.append(stop.flow)
         phase = "empty" if self.in_systole else "fill"
+        self.beat.collapses.append((phase, stop))
         if self.constants is None:
             self.beat.stops[phase] = stop
             return
@@ -172,7 +178,7 @@ class BeatEstimator:
         beat = self.beat
         diastole = beat.diastole if math.isfinite(beat.diastole) else time
         empty, fill = beat.stops.get("empty"), beat.stops.get("fill")
-        flags = self._plausibility(beat)
+        flags = self._plausibility(beat, diastole, time)
         volumes = self._volumes(beat) if flags[PRESSURE] and flags[FLOW] else None
         full_empty, full_fill, stroke = empty is not None, fill is not None, math.nan
         eject_end = empty.time if empty else diastole
@@ -218,21 +224,58 @@ class BeatEstimator:
         low = fill_volume if at_fill[bottom] else volumes[bottom]
         return full_empty, full_fill, float(high - low), reached
 
-    def _plausibility(self, beat: _Beat) -> dict[str, bool]:
+    def _plausibility(self, beat: _Beat, diastole: float, end: float) -> dict[str, bool]:
         flags = {}
         for channel in self.sensors.channels:
             values = np.asarray(beat.samples[channel.name])
             flags[channel.name] = plausible(channel, values, channel.name != AMBIENT,
                                             self.limits, self.sensors.sample_rate)
+        offsets = [self._offset(beat, phase, stop, diastole if phase == "empty" else end)
+                   for phase, stop in beat.collapses]
         limit = self.limits.stop_offset
-        off_zero = any(abs(f) > limit for f in beat.collapses)
-        both = len(beat.collapses) >= 2 and (all(f > limit for f in beat.collapses)
-                                             or all(f < -limit for f in beat.collapses))
+        off_zero = any(abs(f) > limit for f in offsets)
+        both = len(offsets) >= 2 and (all(f > limit for f in offsets)
+                                      or all(f < -limit for f in offsets))
         self.off_zero_beats = self.off_zero_beats + 1 if off_zero else 0
         self.flow_offset = self.flow_offset or both or self.off_zero_beats >= OFFSET_LATCH
         flags[FLOW] = flags[FLOW] and not (off_zero or self.flow_offset)
         return flags
 
+    def _offset(self, beat: _Beat, phase: str, stop: Stop, end: float) -> float:
+        """The flow sensor's offset (ml/s) seen at a collapse: its mean flow over the hold
+        without constants, else the air flow that does not stay in the stop's V_gas from the
+        collapse to the phase's end (hemofmu.vad.air_balance.offset_flow)."""
+        if self.constants is None:
+            return stop.flow
+        times = np.asarray(beat.times)
+        window = slice(int(np.searchsorted(times, stop.time)),
+                       int(np.searchsorted(times, end)))
+        volume = self.constants.fill_volume + (self.constants.stroke if phase == "empty"
+                                               else 0.0)
+        flow = offset_flow(times[window], np.asarray(beat.pressures)[window],
+                           np.asarray(beat.raws)[window], self.balance.drift, volume)
+        return stop.flow if flow is None else flow
+
     def rezero(self) -> None:
         """Clear the latched flow-offset fault (after the flow sensor was zeroed again)."""
         self.flow_offset = False
+
+
+def estimate_beats(sensors: SensorSet, time: np.ndarray, systole: np.ndarray,
+                   samples: Mapping[str, np.ndarray], constants: DeviceConstants | None = None,
+                   stops: StopSettings | None = None,
+                   limits: PlausibilityLimits | None = None) -> list[BeatEstimate]:
+    """The estimates of every beat closed in a sensed sample stream: times (s, at the sensor
+    rate), the driver's systole command per sample, and per sensor channel its sensed
+    values (the channel's unit); `constants` from hemofmu.vad.startup.calibrate (None: the
+    stops only, as in the start-up manoeuvre itself). The beat still open at the end is not
+    returned."""
+    estimator = BeatEstimator(sensors, constants, stops, limits)
+    columns = {name: np.asarray(samples[name], dtype=float) for name in sensors.names}
+    beats = []
+    for k, t in enumerate(np.asarray(time, dtype=float)):
+        done = estimator.update(float(t), bool(systole[k]),
+                                {name: values[k] for name, values in columns.items()})
+        if done is not None:
+            beats.append(done)
+    return beats
