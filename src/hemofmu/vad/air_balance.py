@@ -72,6 +72,10 @@ class StopDetector:
         self.pressures: list[float] = []
         self.found: Stop | None = None
 
+    def resume(self) -> None:
+        """The stop found was a pause (the flow came back): look for the next one."""
+        self.candidate, self.quiet, self.pressures, self.found = None, [], [], None
+
     def update(self, time: float, flow: float, pressure: float, amount: float) -> Stop | None:
         """Feed one valid sample; returns the stop once, when its hold is complete."""
         if self.found is not None:
@@ -110,6 +114,7 @@ class AirBalance:
     def __init__(self, interval: float) -> None:
         self.interval = interval
         self.raw = 0.0
+        self.delivered = 0.0  # the integral of P_abs Q_drv dt alone (mmHg*ml)
         self.offset = 0.0
         self.drift = 0.0
         self.anchored = False
@@ -118,6 +123,7 @@ class AirBalance:
     def update(self, pressure: float, flow: float) -> float:
         """Integrate one sample (absolute pressure mmHg, flow ml/s); returns the raw integral."""
         self.raw += (pressure * flow - self.drift) * self.interval
+        self.delivered += pressure * flow * self.interval
         return self.raw
 
     def anchor(self, stop: Stop, volume: float, kind: str) -> None:
@@ -136,18 +142,18 @@ class AirBalance:
         return (raw + self.offset) / pressure
 
 
-def offset_flow(times: np.ndarray, pressures: np.ndarray, raws: np.ndarray, drift: float,
+def offset_flow(times: np.ndarray, pressures: np.ndarray, delivered: np.ndarray,
                 volume: float) -> float | None:
     """The flow (ml/s) that does not stay in V_gas = `volume` (ml) while the membrane rests
-    at a stop, from the balance's samples (s, absolute mmHg, raw integral mmHg*ml; `drift`
-    the balance's drift rate mmHg*ml/s): at the stop V_gas is constant, so the air delivered
+    at a stop, from the balance's samples (s, absolute mmHg, the integral of P_abs Q_drv
+    mmHg*ml without the drift's correction): at the stop V_gas is constant, so the air delivered
     is volume * (P_b - P_a) and the rest, per mean pressure and time, is the sensor's offset
     (or a leak). The compression flow of a pressure still on its way to the plateau is not
     an offset. None for fewer than OFFSET_WINDOW samples."""
     if len(times) < OFFSET_WINDOW:
         return None
-    ends = slice(0, OFFSET_ENDS), slice(-OFFSET_ENDS, None)
-    (t_a, t_b), (p_a, p_b), (r_a, r_b) = ((float(np.mean(x[e])) for e in ends)
-                                          for x in (times, pressures, raws))
-    delivered = r_b - r_a + drift * (t_b - t_a)
-    return (delivered - volume * (p_b - p_a)) / (float(np.mean(pressures)) * (t_b - t_a))
+    def ends(values: np.ndarray) -> tuple[float, float]:
+        return float(np.mean(values[:OFFSET_ENDS])), float(np.mean(values[-OFFSET_ENDS:]))
+
+    (t_a, t_b), (p_a, p_b), (n_a, n_b) = ends(times), ends(pressures), ends(delivered)
+    return (n_b - n_a - volume * (p_b - p_a)) / (float(np.mean(pressures)) * (t_b - t_a))

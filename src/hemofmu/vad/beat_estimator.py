@@ -54,7 +54,8 @@ from hemofmu.vad.sensor_set import SensorSet
 PRESSURE, FLOW, AMBIENT = "P_drv", "Q_drv", "P_amb"  # the sensed channels it reads
 VOLUME_TOLERANCE = 1.0  # ml: V_gas this close to a stop's value counts as the stop
 ANCHOR_TOLERANCE = 10.0  # ml: a flow collapse farther from the stop's V_gas is not the stop
-REACQUIRE = 3  # collapses in a row refused as too far: the next one re-anchors the balance
+AGREE = 2.0  # ml: far fill and empty collapses this close in the error they imply re-anchor
+LOST = 3.0  # ml: V_gas this far beyond a stop's value re-anchors the balance there
 OFFSET_LATCH = 2  # beats in a row with a flow collapse off zero latch the flow's offset fault
 
 
@@ -76,6 +77,10 @@ class DeviceConstants:
 
     fill_volume: float
     stroke: float
+
+    def volume(self, phase: str) -> float:
+        """V_gas (ml) at the stop of a phase ("fill" or "empty")."""
+        return self.fill_volume + (self.stroke if phase == "empty" else 0.0)
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,7 @@ class _Beat:
     samples: dict[str, list[float]] = field(default_factory=dict)
     pressures: list[float] = field(default_factory=list)
     raws: list[float] = field(default_factory=list)
+    delivered: list[float] = field(default_factory=list)  # mmHg*ml, without the drift's
     times: list[float] = field(default_factory=list)  # s, of the balance's samples
     stops: dict[str, Stop] = field(default_factory=dict)
     collapses: list[tuple[str, Stop]] = field(default_factory=list)  # every one, by phase
@@ -123,7 +129,8 @@ class BeatEstimator:
         self.detector = StopDetector(stops or StopSettings(), self.interval)
         self.in_systole = False
         self.beat: _Beat | None = None
-        self.rejected = 0  # stray collapses refused since the last anchor
+        self.pending: tuple[str, Stop] | None = None  # a collapse quiet so far, by phase
+        self.refused: dict[str, float] = {}  # phase -> balance error (ml) of a far collapse
         self.flow_offset = False  # latched: flow collapses off zero in OFFSET_LATCH beats
         self.off_zero_beats = 0  # beats in a row with a flow collapse off zero
 
@@ -133,10 +140,12 @@ class BeatEstimator:
         estimate of the beat that ends at a systole onset, else None."""
         finished = None
         if systole and not self.in_systole:
+            self._confirm()
             finished = self._close(time) if self.beat is not None else None
             self.beat = _Beat(time, samples={name: [] for name in self.sensors.names})
             self.detector.reset()
         elif not systole and self.in_systole and self.beat is not None:
+            self._confirm()
             self.beat.diastole = time
             self.detector.reset()
         self.in_systole = systole
@@ -151,28 +160,55 @@ class BeatEstimator:
     def _balance(self, time: float, values: dict[str, float]) -> None:
         pressure = values[AMBIENT] + values[PRESSURE]
         raw = self.balance.update(pressure, values[FLOW])
+        if self.pending is not None and abs(values[FLOW]) >= self.detector.settings.stop_flow:
+            self.pending = None  # the flow came back: a pause, not a stop
+            self.detector.resume()
         stop = self.detector.update(time, values[FLOW], pressure, raw)
         if self.beat is None:
             return
         self.beat.pressures.append(pressure)
         self.beat.raws.append(raw)
+        self.beat.delivered.append(self.balance.delivered)
         self.beat.times.append(time)
-        if stop is None:
+        if stop is not None:
+            self.pending = ("empty" if self.in_systole else "fill", stop)
+
+    def _confirm(self) -> None:
+        """At a phase's end: a collapse whose flow stayed quiet to the end is the phase's
+        stop; with constants, it anchors the balance unless it is far from where the
+        balance puts the stop (then only refused collapses of both kinds that agree on the
+        balance's error re-anchor it: the balance is off, not the collapses)."""
+        if self.pending is None or self.beat is None:
             return
-        phase = "empty" if self.in_systole else "fill"
+        (phase, stop), self.pending = self.pending, None
         self.beat.collapses.append((phase, stop))
         if self.constants is None:
             self.beat.stops[phase] = stop
             return
-        volume = self.constants.fill_volume + (self.constants.stroke if phase == "empty"
-                                               else 0.0)
-        far = abs(self.balance.volume(stop.pressure, stop.amount) - volume) > ANCHOR_TOLERANCE
-        if self.balance.anchored and far and self.rejected < REACQUIRE:
-            self.rejected += 1  # a collapse far from where the balance puts the stop
-            return
-        self.rejected = 0
+        volume = self.constants.volume(phase)
+        error = volume - self.balance.volume(stop.pressure, stop.amount)
+        if self.balance.anchored and abs(error) > ANCHOR_TOLERANCE:
+            self.refused[phase] = error
+            other = self.refused.get("fill" if phase == "empty" else "empty")
+            if other is None or abs(other - error) > AGREE:
+                return
+        self.refused = {}
         self.beat.stops[phase] = stop
         self.balance.anchor(stop, volume, phase)
+
+    def _project(self, beat: _Beat, volumes: np.ndarray) -> np.ndarray:
+        """V_gas beyond a stop's value by more than LOST ml cannot be: the balance is off;
+        it is re-anchored there, at the stop's value (a stop of that kind for the drift)."""
+        for phase, index in (("empty", int(np.argmax(volumes))),
+                             ("fill", int(np.argmin(volumes)))):
+            volume = self.constants.volume(phase)
+            beyond = volumes[index] - volume if phase == "empty" else volume - volumes[index]
+            if beyond > LOST:
+                stop = Stop(beat.times[index], beat.pressures[index], beat.raws[index], 0.0)
+                self.balance.anchor(stop, volume, phase)
+                self.refused = {}
+                return (np.asarray(beat.raws) + self.balance.offset) / np.asarray(beat.pressures)
+        return volumes
 
     def _close(self, time: float) -> BeatEstimate:
         beat = self.beat
@@ -199,7 +235,8 @@ class BeatEstimator:
         """V_gas (ml) at the beat's samples, None before an anchor."""
         if self.constants is None or not self.balance.anchored or len(beat.raws) < 2:
             return None
-        return (np.asarray(beat.raws) + self.balance.offset) / np.asarray(beat.pressures)
+        volumes = (np.asarray(beat.raws) + self.balance.offset) / np.asarray(beat.pressures)
+        return self._project(beat, volumes)
 
     def _volume_reading(self, beat: _Beat, volumes: np.ndarray, full_empty: bool,
                         full_fill: bool, diastole: float
@@ -250,10 +287,9 @@ class BeatEstimator:
         times = np.asarray(beat.times)
         window = slice(int(np.searchsorted(times, stop.time)),
                        int(np.searchsorted(times, end)))
-        volume = self.constants.fill_volume + (self.constants.stroke if phase == "empty"
-                                               else 0.0)
+        volume = self.constants.volume(phase)
         flow = offset_flow(times[window], np.asarray(beat.pressures)[window],
-                           np.asarray(beat.raws)[window], self.balance.drift, volume)
+                           np.asarray(beat.delivered)[window], volume)
         return stop.flow if flow is None else flow
 
     def rezero(self) -> None:
