@@ -50,17 +50,18 @@ class Recording:
     devices: dict[str, float]
 
 
-def set_driver(runner: FmuInstance, model: Model, setting: Setting) -> None:
-    """Send a driver setting (at a beat boundary)."""
+def set_driver(runner: FmuInstance, model: Model, setting: Setting, pump: str = "VAD") -> None:
+    """Send a driver setting (at a beat boundary) to the pump block `pump`."""
     for name, value in zip(("BPM", "SYS", "P_max", "P_min"), setting, strict=True):
-        runner.set(fmi_name(model.dae, f"VAD.driver.{name}"), value)
+        runner.set(fmi_name(model.dae, f"{pump}.driver.{name}"), value)
 
 
-def spread_devices(model: Model, spread: float, seed: int) -> dict[str, float]:
+def spread_devices(model: Model, spread: float, seed: int, pump: str = "VAD"
+                   ) -> dict[str, float]:
     """Every device parameter of the pump block drawn uniformly within ±spread (FMI names)."""
     if spread <= 0.0:
         return {}
-    ranges = device_ranges(model, "bench", {"blocks": ["VAD"],
+    ranges = device_ranges(model, "bench", {"blocks": [pump],
                                             "spread": {"value": spread, "unit": "1"}})
     rng = np.random.default_rng(seed)
     return {fmi_name(model.dae, name): float(rng.uniform(low, high))
@@ -73,21 +74,22 @@ def startup_plan() -> list[Setting]:
 
 
 def record(folder: str, name: str, settings: list[Setting], beats: int, spread: float = 0.0,
-           seed: int = 1) -> Recording:
-    """Run the start-up manoeuvre, then `beats` beats per setting, on one plant."""
+           seed: int = 1, pump: str = "VAD") -> Recording:
+    """Run the start-up manoeuvre, then `beats` beats per setting, on one plant (its pump
+    block `pump`)."""
     model = load_model(name, folder=folder)
-    devices = spread_devices(model, spread, seed)
+    devices = spread_devices(model, spread, seed, pump)
     runner = FmuInstance(kernel_fmu(model), start_values={**parameter_values(model), **devices})
     plan = startup_plan() + [s for s in settings for _ in range(beats)]
     startup = len(startup_plan())
-    signals = ["P_pn", "Q_pn", "VAD.driver.phase", "VAD.chamber.V", "VAD.chamber.V_max",
-               "VAD.chamber.V_min"]
-    truth = [f"VAD.{n}" for n in TRUTH]
+    signals = ["P_pn", "Q_pn", *(f"{pump}.{n}" for n in ("driver.phase", "chamber.V",
+                                                          "chamber.V_max", "chamber.V_min"))]
+    truth = [f"{pump}.{n}" for n in TRUTH]
     samples: list[tuple[float, bool, float, float, float]] = []
     rows: list[dict] = []
     index, closest = 0, [math.inf, math.inf]
     onsets = runner.get(truth[:1])[0]
-    set_driver(runner, model, plan[0])
+    set_driver(runner, model, plan[0], pump)
     try:
         while index < len(plan):
             t = runner.time + INTERVAL
@@ -104,7 +106,7 @@ def record(folder: str, name: str, settings: list[Setting], beats: int, spread: 
                 index += 1
                 if index == len(plan):
                     break
-                set_driver(runner, model, plan[index])
+                set_driver(runner, model, plan[index], pump)
             systole = (phase % 1.0) < plan[index][1]
             samples.append((t, systole, p, q, volume))
             closest = [min(closest[0], v_max - volume), min(closest[1], volume - v_min)]

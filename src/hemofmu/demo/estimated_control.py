@@ -62,6 +62,11 @@ def agreement(estimated: list[BeatRecord], truth: list[BeatRecord], start: float
                                                   for e, t in pairs])),
             "empty_flag_agreement": float(np.mean([e.reading.full_empty
                                                    == t.reading.full_empty for e, t in pairs])),
+            **{f"{what}_{said}_when_{true}": sum(
+                getattr(e.reading, f"full_{what}") == (said == "full")
+                and getattr(t.reading, f"full_{what}") == (true == "full") for e, t in pairs)
+               for what in ("fill", "empty") for said, true in (("full", "partial"),
+                                                                ("partial", "full"))},
             "stroke_error_median": float(np.nanmedian(stroke)),
             "stroke_error_p95": float(np.nanpercentile(stroke, 95))}
 

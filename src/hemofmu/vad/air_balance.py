@@ -37,10 +37,11 @@ OFFSET_ENDS = 5  # samples averaged at each end of that window
 @dataclass(frozen=True)
 class StopSettings:
     """Flow-collapse detection: threshold (ml/s), hold (s), arming factor (1), plateau
-    band (mmHg)."""
+    band (mmHg), and the shorter hold (s) that counts when the phase ends during it."""
 
     stop_flow: float = 25.0
     hold: float = 0.012
+    end_hold: float = 0.004
     arm: float = 4.0
     plateau: float = 3.0
 
@@ -60,7 +61,7 @@ class StopDetector:
     """Flow-collapse detector for one phase (systole or diastole); `reset` at phase start."""
 
     def __init__(self, settings: StopSettings, interval: float) -> None:
-        self.settings = settings
+        self.settings, self.interval = settings, interval
         self.needed = max(round(settings.hold / interval), 1)
         self.reset()
 
@@ -71,6 +72,16 @@ class StopDetector:
         self.quiet: list[float] = []
         self.pressures: list[float] = []
         self.found: Stop | None = None
+
+    def finish(self) -> Stop | None:
+        """The phase ends: a collapse quiet for at least `end_hold` is its stop (a stop
+        reached just before the switch has no time for the whole hold)."""
+        c = self.candidate
+        if self.found is not None or c is None or len(self.quiet) * self.interval < (
+                self.settings.end_hold - 1e-9):
+            return None
+        self.found = Stop(c.time, c.pressure, c.amount, sum(self.quiet) / len(self.quiet))
+        return self.found
 
     def resume(self) -> None:
         """The stop found was a pause (the flow came back): look for the next one."""
@@ -126,16 +137,19 @@ class AirBalance:
         self.delivered += pressure * flow * self.interval
         return self.raw
 
-    def anchor(self, stop: Stop, volume: float, kind: str) -> None:
+    def anchor(self, stop: Stop, volume: float, kind: str, move: bool = True) -> None:
         """Set the offset so that V_gas was `volume` (ml) at the stop of `kind` ("fill",
-        "empty"; `stop.amount` is the raw integral there), and update the drift rate."""
+        "empty"; `stop.amount` is the raw integral there), and update the drift rate; with
+        `move` False only the drift rate (a stop too far from the balance to anchor it, whose
+        change from the last stop of its kind still shows the drift)."""
         offset = stop.pressure * volume - stop.amount
         if kind in self.last and stop.time > self.last[kind][0]:
             then, before = self.last[kind]
             self.drift -= DRIFT_GAIN * (offset - before) / (stop.time - then)
-        self.offset = offset
         self.last[kind] = (stop.time, offset)
-        self.anchored = True
+        if move:
+            self.offset = offset
+            self.anchored = True
 
     def volume(self, pressure: float, raw: float) -> float:
         """V_gas (ml) at an absolute pressure (mmHg) and raw integral (mmHg*ml)."""

@@ -54,7 +54,8 @@ from hemofmu.vad.sensor_set import SensorSet
 PRESSURE, FLOW, AMBIENT = "P_drv", "Q_drv", "P_amb"  # the sensed channels it reads
 VOLUME_TOLERANCE = 1.0  # ml: V_gas this close to a stop's value counts as the stop
 ANCHOR_TOLERANCE = 10.0  # ml: a flow collapse farther from the stop's V_gas is not the stop
-AGREE = 2.0  # ml: far fill and empty collapses this close in the error they imply re-anchor
+AGREE = 2.0  # ml: far collapses this close in the error they imply agree
+REACQUIRE = 3  # far collapses of one kind in a row that agree re-anchor the balance
 LOST = 3.0  # ml: V_gas this far beyond a stop's value re-anchors the balance there
 OFFSET_LATCH = 2  # beats in a row with a flow collapse off zero latch the flow's offset fault
 
@@ -130,7 +131,8 @@ class BeatEstimator:
         self.in_systole = False
         self.beat: _Beat | None = None
         self.pending: tuple[str, Stop] | None = None  # a collapse quiet so far, by phase
-        self.refused: dict[str, float] = {}  # phase -> balance error (ml) of a far collapse
+        self.refused: dict[str, list[float]] = {}  # phase -> balance errors (ml) of far
+        # collapses in a row that agree
         self.flow_offset = False  # latched: flow collapses off zero in OFFSET_LATCH beats
         self.off_zero_beats = 0  # beats in a row with a flow collapse off zero
 
@@ -140,12 +142,12 @@ class BeatEstimator:
         estimate of the beat that ends at a systole onset, else None."""
         finished = None
         if systole and not self.in_systole:
-            self._confirm()
+            self._end_phase()
             finished = self._close(time) if self.beat is not None else None
             self.beat = _Beat(time, samples={name: [] for name in self.sensors.names})
             self.detector.reset()
         elif not systole and self.in_systole and self.beat is not None:
-            self._confirm()
+            self._end_phase()
             self.beat.diastole = time
             self.detector.reset()
         self.in_systole = systole
@@ -173,11 +175,20 @@ class BeatEstimator:
         if stop is not None:
             self.pending = ("empty" if self.in_systole else "fill", stop)
 
+    def _end_phase(self) -> None:
+        """The phase ends: a collapse still in its hold may be the stop; confirm it."""
+        if self.pending is None and self.beat is not None:
+            stop = self.detector.finish()
+            if stop is not None:
+                self.pending = ("empty" if self.in_systole else "fill", stop)
+        self._confirm()
+
     def _confirm(self) -> None:
         """At a phase's end: a collapse whose flow stayed quiet to the end is the phase's
         stop; with constants, it anchors the balance unless it is far from where the
-        balance puts the stop (then only refused collapses of both kinds that agree on the
-        balance's error re-anchor it: the balance is off, not the collapses)."""
+        balance puts the stop (then a fill and an empty collapse, or REACQUIRE of one kind
+        in a row, that agree on the balance's error re-anchor it: the balance is off, not
+        the collapses)."""
         if self.pending is None or self.beat is None:
             return
         (phase, stop), self.pending = self.pending, None
@@ -188,9 +199,11 @@ class BeatEstimator:
         volume = self.constants.volume(phase)
         error = volume - self.balance.volume(stop.pressure, stop.amount)
         if self.balance.anchored and abs(error) > ANCHOR_TOLERANCE:
-            self.refused[phase] = error
-            other = self.refused.get("fill" if phase == "empty" else "empty")
-            if other is None or abs(other - error) > AGREE:
+            same = [e for e in self.refused.get(phase, []) if abs(e - error) <= AGREE]
+            self.refused[phase] = [*same, error]
+            other = self.refused.get("fill" if phase == "empty" else "empty", [])
+            if len(same) + 1 < REACQUIRE and not any(abs(e - error) <= AGREE for e in other):
+                self.balance.anchor(stop, volume, phase, move=False)
                 return
         self.refused = {}
         self.beat.stops[phase] = stop
