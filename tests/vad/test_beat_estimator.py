@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 
 from hemofmu.errors import InputError
-from hemofmu.vad.beat_estimator import BeatEstimate, BeatEstimator, DeviceConstants
+from hemofmu.vad.beat_estimator import (
+    BeatEstimate,
+    BeatEstimator,
+    DeviceConstants,
+    estimate_beats,
+)
 from hemofmu.vad.sensor_faults import SensorFault
 from hemofmu.vad.sensor_set import sensor_set
 from hemofmu.vad.sensor_stream import SensorStream
@@ -24,11 +29,12 @@ EJECT_RATE, FILL_RATE = 300.0, 200.0  # ml/s
 
 
 def pump(settings: list[tuple[float, float, float, float]], leak: float = 0.0,
-         carry: float = 0.0) -> dict[str, np.ndarray]:
+         carry: float = 0.0, eject_rate: float = EJECT_RATE,
+         pause: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
     """Samples of beats at (BPM, SYS, P_max, P_min): time, systole command, driver pressure,
     air flow (with `leak` ml/s at 760 mmHg more than stays in the air space), blood volume
     (truth) and the beats' onsets; the ejection carries on `carry` s past the switch (the
-    blood's inertia)."""
+    blood's inertia); the fill pauses for `pause` = (start, length) s into the diastole."""
     time, systole, pressure, volume, onsets = [], [], [], [], []
     p, v, t = settings[0][3], V_MAX, 0.0
     for bpm, sys, p_max, p_min in settings:
@@ -39,7 +45,9 @@ def pump(settings: list[tuple[float, float, float, float]], leak: float = 0.0,
             on = k * DT < sys * period
             ejecting = k * DT < sys * period + carry
             p += ((p_max if on else p_min) - p) * (1.0 - np.exp(-DT / 0.03))
-            v = max(v - EJECT_RATE * DT, V_MIN) if ejecting else min(v + FILL_RATE * DT, V_MAX)
+            paused = 0.0 <= k * DT - sys * period - pause[0] < pause[1]
+            fill_rate = 0.0 if paused else FILL_RATE
+            v = max(v - eject_rate * DT, V_MIN) if ejecting else min(v + fill_rate * DT, V_MAX)
             time.append(t)
             systole.append(on)
             pressure.append(p)
@@ -189,3 +197,37 @@ def test_a_drifting_flow_sensor_is_flagged_at_the_stops() -> None:
     assert not any(b.empty_stop or b.fill_stop for b in beats[-2:])  # the stops are hidden
     estimator.rezero()
     assert estimator.flow_offset is False
+
+
+def test_a_pause_in_the_fill_is_not_its_stop() -> None:
+    """The fill stops for 40 ms on the vacuum's plateau, then goes on to the stop: the
+    collapse of the pause is refused (the flow comes back), the stop is the real one."""
+    constants = DeviceConstants(FILL_VOLUME, V_MAX - V_MIN)
+    plan = [(60.0, 0.35, 200.0, -40.0)] * 4
+    signals = pump(plan, pause=(0.15, 0.04))
+    beats = estimate(signals, BeatEstimator(SENSORS, constants))
+    for beat, true in zip(beats[1:], truth(signals)[1:], strict=False):
+        assert beat.reading.full_fill and beat.fill_stop is not None
+        assert beat.reading.fill_time == pytest.approx(true["fill"], abs=3 * DT)
+        assert beat.fill_stop.time - beat.start - 0.35 > 0.15 + 0.04
+
+
+def test_a_stop_reached_while_the_pressure_still_rises_is_no_flow_offset() -> None:
+    """The chamber empties in 80 ms, while the driver's pressure still rises: the air that
+    compresses the stop's V_gas keeps the flow at 15-25 ml/s for a while, which is not an
+    offset of the flow sensor (it was read as one, and latched)."""
+    constants = DeviceConstants(FILL_VOLUME, V_MAX - V_MIN)
+    plan = [(60.0, 0.4, 250.0, -40.0)] * 8
+    beats = estimate(pump(plan, eject_rate=1000.0), BeatEstimator(SENSORS, constants))
+    assert all(b.reading.full_empty and b.plausible["Q_drv"] for b in beats[1:])
+    assert all(b.empty_stop is not None and abs(b.empty_stop.flow) > 12.0 for b in beats[2:])
+
+
+def test_estimate_beats_is_the_stream_in_a_batch() -> None:
+    constants = DeviceConstants(FILL_VOLUME, V_MAX - V_MIN)
+    signals = pump([(70.0, 0.45, 200.0, -40.0)] * 5)
+    sensed = SensorStream(SENSORS, seed=5).sense(signals["t"], {k: signals[k]
+                                                                for k in ("P_pn", "Q_pn")})
+    batch = estimate_beats(SENSORS, signals["t"], signals["systole"], sensed, constants)
+    streamed = estimate(signals, BeatEstimator(SENSORS, constants), SensorStream(SENSORS, 5))
+    assert [b.reading for b in batch] == [b.reading for b in streamed]
