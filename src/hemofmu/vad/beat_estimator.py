@@ -6,15 +6,19 @@ driver's own systole command (the firmware knows it: no sensor). A beat runs fro
 systole onset to the next, as the pump monitor's (hemofmu.components.pump_monitor):
 
 - full empty / full fill: an end stop found by the collapse of the air flow in the systole /
-  the diastole (hemofmu.vad.air_balance; once anchored, only where V_gas is within
-  ANCHOR_TOLERANCE of the stop's value, so that a stray collapse does not re-anchor, unless
-  REACQUIRE collapses in a row were refused: then the balance is the one that is off), or
-  V_gas = N / P_abs within VOLUME_TOLERANCE of the stop's value (V_f + S in the beat, V_f in
-  its diastole): a stop reached while the driver's pressure still moves (ejection carried on
-  by the blood's inertia past the systole) hides in the compression flow; the times are from
-  the phase's onset to the stop's first quiet sample, or, for a stop the volume rule alone
-  found, to the sample V_gas entered its band (the fill's from the diastole on; so an empty
-  stop just past the switch is not timed at the systole's length), else the whole phase;
+  the diastole (hemofmu.vad.air_balance), counted only if the flow stays quiet to the
+  phase's end (a pause is not a stop; a collapse still in its hold at the switch counts
+  after `end_hold`); once anchored, only where V_gas is within ANCHOR_TOLERANCE of the
+  stop's value (a far one still updates the drift rate; a fill and an empty one, or REACQUIRE
+  of one kind in a row, that agree within AGREE on the balance's error re-anchor it: then
+  the balance is the one that is off); V_gas more than LOST beyond a stop's value cannot be
+  and re-anchors there. Or V_gas = N / P_abs within VOLUME_TOLERANCE of the stop's value
+  (V_f + S in the beat, V_f in its diastole): a stop reached while the driver's pressure
+  still moves (ejection carried on by the blood's inertia past the systole) hides in the
+  compression flow; the times are from the phase's onset to the stop's first quiet sample,
+  or, for a stop the volume rule alone found, to the sample V_gas entered its band (the
+  fill's from the diastole on; so an empty stop just past the switch is not timed at the
+  systole's length), else the whole phase;
 - stroke volume (ml): the rise of V_gas over the beat (its highest value less the lowest
   before it), a value within VOLUME_TOLERANCE of a stop taken as the stop's (V_f, V_f + S);
   N anchored at the last end stop by the device constants (hemofmu.vad.startup); NaN until a
@@ -23,9 +27,11 @@ systole onset to the next, as the pump monitor's (hemofmu.components.pump_monito
 - pump output (L/min): stroke volume / beat length;
 - plausibility: hemofmu.vad.plausibility, per sensor; a beat with an implausible pressure or
   flow has no stroke volume estimate (NaN) and a sample with a non-finite value is left out
-  of the balance. The flow's offset check latches when both stops of a beat show the same
-  offset or after OFFSET_LATCH beats in a row (a drift does not go away, and once past the
-  stop threshold it hides the collapses that show it) until `rezero()`.
+  of the balance. The flow's offset at a stop is the air that does not stay in the stop's
+  V_gas to the phase's end (the compression flow of a pressure still rising is none); the
+  check latches when both stops of a beat show the same offset or after OFFSET_LATCH beats
+  in a row (a drift does not go away, and once past the stop threshold it hides the
+  collapses that show it) until `rezero()`.
 
 The readings are hemofmu.fmu.pump_controller.BeatReading, so the per-beat controller can take
 them in place of the monitor's.
