@@ -12,6 +12,7 @@ import pytest
 
 from hemofmu.errors import InputError
 from hemofmu.vad.beat_estimator import (
+    LINE_RESISTANCE,
     BeatEstimate,
     BeatEstimator,
     DeviceConstants,
@@ -32,9 +33,10 @@ def pump(settings: list[tuple[float, float, float, float]], leak: float = 0.0,
          carry: float = 0.0, eject_rate: float = EJECT_RATE,
          pause: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
     """Samples of beats at (BPM, SYS, P_max, P_min): time, systole command, driver pressure,
-    air flow (with `leak` ml/s at 760 mmHg more than stays in the air space), blood volume
-    (truth) and the beats' onsets; the ejection carries on `carry` s past the switch (the
-    blood's inertia); the fill pauses for `pause` = (start, length) s into the diastole."""
+    air flow through the line's LINE_RESISTANCE (with `leak` ml/s at 760 mmHg more than stays
+    in the air space), blood volume (truth) and the beats' onsets; the ejection carries on
+    `carry` s past the switch (the blood's inertia); the fill pauses for `pause` = (start,
+    length) s into the diastole."""
     time, systole, pressure, volume, onsets = [], [], [], [], []
     p, v, t = settings[0][3], V_MAX, 0.0
     for bpm, sys, p_max, p_min in settings:
@@ -53,9 +55,12 @@ def pump(settings: list[tuple[float, float, float, float]], leak: float = 0.0,
             pressure.append(p)
             volume.append(v)
     pressure, volume = np.array(pressure), np.array(volume)
-    absolute = 760.0 + pressure
-    amount = absolute * (FILL_VOLUME + V_MAX - volume)
-    flow = np.diff(np.r_[absolute[0] * FILL_VOLUME, amount]) / (absolute * DT)
+    absolute, air = 760.0 + pressure, FILL_VOLUME + V_MAX - volume
+    flow, amount = np.empty(len(absolute)), absolute[0] * FILL_VOLUME
+    for k, (p_k, v_k) in enumerate(zip(absolute, air, strict=True)):
+        # the amount P_air V_air, P_air = P_drv - R Q: what the driver delivered, P_drv Q dt
+        flow[k] = (p_k * v_k - amount) / (p_k * DT + LINE_RESISTANCE * v_k)
+        amount += p_k * flow[k] * DT
     flow += leak * 760.0 / absolute
     return {"t": np.array(time), "systole": np.array(systole), "P_pn": pressure, "Q_pn": flow,
             "V": volume, "onsets": np.array(onsets)}

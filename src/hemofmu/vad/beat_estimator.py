@@ -62,6 +62,9 @@ VOLUME_TOLERANCE = 1.0  # ml: V_gas this close to a stop's value counts as the s
 ANCHOR_TOLERANCE = 10.0  # ml: a flow collapse farther from the stop's V_gas is not the stop
 AGREE = 2.0  # ml: far collapses this close in the error they imply agree
 REACQUIRE = 3  # far collapses of one kind in a row that agree re-anchor the balance
+LINE_RESISTANCE = 0.0027  # mmHg*s/ml: the driveline's, the shipped 2 m x 8 mm line's
+# Poiseuille value (models/parameters/POLVAD_pneumatic.toml); the air space's pressure is the
+# driver's less its drop along the line (the gas in the air space is N / that pressure)
 LOST = 3.0  # ml: V_gas this far beyond a stop's value re-anchors the balance there
 OFFSET_LATCH = 2  # beats in a row with a flow collapse off zero latch the flow's offset fault
 
@@ -124,12 +127,14 @@ class BeatEstimator:
 
     def __init__(self, sensors: SensorSet, constants: DeviceConstants | None = None,
                  stops: StopSettings | None = None,
-                 limits: PlausibilityLimits | None = None) -> None:
+                 limits: PlausibilityLimits | None = None,
+                 line_resistance: float = LINE_RESISTANCE) -> None:
         missing = {PRESSURE, FLOW, AMBIENT} - set(sensors.names)
         if missing:
             raise InputError(sensors.source, "channels", f"the estimator needs sensors "
                              f"{sorted(missing)}")
         self.sensors, self.constants = sensors, constants
+        self.line_resistance = line_resistance
         self.limits = limits or PlausibilityLimits()
         self.interval = 1.0 / sensors.sample_rate
         self.balance = AirBalance(self.interval)
@@ -166,8 +171,9 @@ class BeatEstimator:
         return finished
 
     def _balance(self, time: float, values: dict[str, float]) -> None:
-        pressure = values[AMBIENT] + values[PRESSURE]
-        raw = self.balance.update(pressure, values[FLOW])
+        driver = values[AMBIENT] + values[PRESSURE]
+        raw = self.balance.update(driver, values[FLOW])
+        pressure = driver - self.line_resistance * values[FLOW]  # in the air space
         if self.pending is not None and abs(values[FLOW]) >= self.detector.settings.stop_flow:
             self.pending = None  # the flow came back: a pause, not a stop
             self.detector.resume()
