@@ -59,6 +59,7 @@ from hemofmu.vad.sensor_set import SensorSet
 
 PRESSURE, FLOW, AMBIENT = "P_drv", "Q_drv", "P_amb"  # the sensed channels it reads
 VOLUME_TOLERANCE = 1.0  # ml: V_gas this close to a stop's value counts as the stop
+DWELL = 5  # samples V_gas stays in the fill stop's band to count as arriving there
 ANCHOR_TOLERANCE = 10.0  # ml: a flow collapse farther from the stop's V_gas is not the stop
 AGREE = 2.0  # ml: far collapses this close in the error they imply agree
 REACQUIRE = 3  # far collapses of one kind in a row that agree re-anchor the balance
@@ -69,9 +70,12 @@ LOST = 3.0  # ml: V_gas this far beyond a stop's value re-anchors the balance th
 OFFSET_LATCH = 2  # beats in a row with a flow collapse off zero latch the flow's offset fault
 
 
-def arrives(at_stop: np.ndarray) -> bool:
-    """True if the samples reach a stop in the beat (not only stay where the beat began)."""
-    return bool(np.any(at_stop[1:] & ~at_stop[:-1]))
+def arrives(at_stop: np.ndarray, dwell: int = DWELL) -> bool:
+    """True if the samples reach a stop in the beat (not only stay where the beat began) and
+    stay there `dwell` samples or to the beat's end (a dip of the noise is no stop)."""
+    edges = np.diff(np.r_[0, at_stop.astype(np.int8), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return bool(np.any((starts > 0) & ((ends - starts >= dwell) | (ends == len(at_stop)))))
 
 
 def crossing(at_stop: np.ndarray, start: int = 0) -> int | None:
@@ -275,7 +279,7 @@ class BeatEstimator:
         at_fill = volumes <= fill_volume + VOLUME_TOLERANCE
         at_empty = volumes >= empty_volume - VOLUME_TOLERANCE
         full_fill = full_fill or arrives(at_fill)
-        full_empty = full_empty or arrives(at_empty)
+        full_empty = full_empty or arrives(at_empty, dwell=1)  # left at once in the diastole
         times = np.asarray(beat.times)
         indices = {"empty": crossing(at_empty),
                    "fill": crossing(at_fill, int(np.searchsorted(times, diastole)))}
