@@ -27,16 +27,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 DRIFT_GAIN = 0.5  # of the drift rate seen between two anchors, taken per anchor
+OFFSET_WINDOW = 24  # samples at least, from a stop to its phase's end, to read an offset
+OFFSET_ENDS = 5  # samples averaged at each end of that window
 
 
 @dataclass(frozen=True)
 class StopSettings:
     """Flow-collapse detection: threshold (ml/s), hold (s), arming factor (1), plateau
-    band (mmHg)."""
+    band (mmHg), and the shorter hold (s) that counts when the phase ends during it."""
 
     stop_flow: float = 25.0
     hold: float = 0.012
+    end_hold: float = 0.004
     arm: float = 4.0
     plateau: float = 3.0
 
@@ -56,7 +61,7 @@ class StopDetector:
     """Flow-collapse detector for one phase (systole or diastole); `reset` at phase start."""
 
     def __init__(self, settings: StopSettings, interval: float) -> None:
-        self.settings = settings
+        self.settings, self.interval = settings, interval
         self.needed = max(round(settings.hold / interval), 1)
         self.reset()
 
@@ -67,6 +72,20 @@ class StopDetector:
         self.quiet: list[float] = []
         self.pressures: list[float] = []
         self.found: Stop | None = None
+
+    def finish(self) -> Stop | None:
+        """The phase ends: a collapse quiet for at least `end_hold` is its stop (a stop
+        reached just before the switch has no time for the whole hold)."""
+        c = self.candidate
+        if self.found is not None or c is None or len(self.quiet) * self.interval < (
+                self.settings.end_hold - 1e-9):
+            return None
+        self.found = Stop(c.time, c.pressure, c.amount, sum(self.quiet) / len(self.quiet))
+        return self.found
+
+    def resume(self) -> None:
+        """The stop found was a pause (the flow came back): look for the next one."""
+        self.candidate, self.quiet, self.pressures, self.found = None, [], [], None
 
     def update(self, time: float, flow: float, pressure: float, amount: float) -> Stop | None:
         """Feed one valid sample; returns the stop once, when its hold is complete."""
@@ -106,6 +125,7 @@ class AirBalance:
     def __init__(self, interval: float) -> None:
         self.interval = interval
         self.raw = 0.0
+        self.delivered = 0.0  # the integral of P_abs Q_drv dt alone (mmHg*ml)
         self.offset = 0.0
         self.drift = 0.0
         self.anchored = False
@@ -114,19 +134,40 @@ class AirBalance:
     def update(self, pressure: float, flow: float) -> float:
         """Integrate one sample (absolute pressure mmHg, flow ml/s); returns the raw integral."""
         self.raw += (pressure * flow - self.drift) * self.interval
+        self.delivered += pressure * flow * self.interval
         return self.raw
 
-    def anchor(self, stop: Stop, volume: float, kind: str) -> None:
+    def anchor(self, stop: Stop, volume: float, kind: str, move: bool = True) -> None:
         """Set the offset so that V_gas was `volume` (ml) at the stop of `kind` ("fill",
-        "empty"; `stop.amount` is the raw integral there), and update the drift rate."""
+        "empty"; `stop.amount` is the raw integral there), and update the drift rate; with
+        `move` False only the drift rate (a stop too far from the balance to anchor it, whose
+        change from the last stop of its kind still shows the drift)."""
         offset = stop.pressure * volume - stop.amount
         if kind in self.last and stop.time > self.last[kind][0]:
             then, before = self.last[kind]
             self.drift -= DRIFT_GAIN * (offset - before) / (stop.time - then)
-        self.offset = offset
         self.last[kind] = (stop.time, offset)
-        self.anchored = True
+        if move:
+            self.offset = offset
+            self.anchored = True
 
     def volume(self, pressure: float, raw: float) -> float:
         """V_gas (ml) at an absolute pressure (mmHg) and raw integral (mmHg*ml)."""
         return (raw + self.offset) / pressure
+
+
+def offset_flow(times: np.ndarray, pressures: np.ndarray, delivered: np.ndarray,
+                volume: float) -> float | None:
+    """The flow (ml/s) that does not stay in V_gas = `volume` (ml) while the membrane rests
+    at a stop, from the balance's samples (s, absolute mmHg, the integral of P_abs Q_drv
+    mmHg*ml without the drift's correction): at the stop V_gas is constant, so the air delivered
+    is volume * (P_b - P_a) and the rest, per mean pressure and time, is the sensor's offset
+    (or a leak). The compression flow of a pressure still on its way to the plateau is not
+    an offset. None for fewer than OFFSET_WINDOW samples."""
+    if len(times) < OFFSET_WINDOW:
+        return None
+    def ends(values: np.ndarray) -> tuple[float, float]:
+        return float(np.mean(values[:OFFSET_ENDS])), float(np.mean(values[-OFFSET_ENDS:]))
+
+    (t_a, t_b), (p_a, p_b), (n_a, n_b) = ends(times), ends(pressures), ends(delivered)
+    return (n_b - n_a - volume * (p_b - p_a)) / (float(np.mean(pressures)) * (t_b - t_a))
