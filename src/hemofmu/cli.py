@@ -62,9 +62,11 @@ def cmd_build_fmu(args: argparse.Namespace) -> int:
     from hemofmu.model import load_model
 
     folder = UNITS if args.scenario in scenario_names(folder=UNITS) else SCENARIOS
-    spec = scenario_spec(load_model(args.scenario, folder=folder), args.fmi_type)
+    spec = scenario_spec(load_model(args.scenario, folder=folder), args.fmi_type,
+                         int(args.fmi_version))
     path = build_fmu(spec, Path(args.out))
-    print(f"wrote {path} ({spec.identifier}, FMI 2.0 {'+'.join(spec.fmi_types)})")
+    print(f"wrote {path} ({spec.identifier}, FMI {spec.fmi_version}.0 "
+          f"{'+'.join(spec.fmi_types)})")
     return 0
 
 
@@ -207,10 +209,12 @@ def parser() -> argparse.ArgumentParser:
                      help="change a parameter (path, short name or unique suffix) or a "
                      "kernel solver setting; repeatable")
     sim.set_defaults(func=cmd_simulate)
-    fmu = sub.add_parser("build-fmu", help="build the FMI 2.0 FMU of a scenario")
+    fmu = sub.add_parser("build-fmu", help="build the FMI 2.0 (or 3.0) FMU of a scenario")
     fmu.add_argument("scenario", help="a scenario, or a unit of models/units/")
     fmu.add_argument("--out", required=True, help="the .fmu file to write")
     fmu.add_argument("--fmi-type", default="both", choices=("cs", "me", "both"))
+    fmu.add_argument("--fmi-version", default="2", choices=("2", "3"),
+                     help="FMI 2.0 (default) or FMI 3.0 (docs/guide/fmu.md)")
     fmu.set_defaults(func=cmd_build_fmu)
     jac = sub.add_parser("jacobian", help="eigenvalues of the linearised DAE over one beat")
     jac.add_argument("scenario")

@@ -15,7 +15,7 @@ import pytest
 
 from hemofmu.cli import main
 from hemofmu.codegen import build
-from hemofmu.codegen.build import RUNTIME, FmuSpec, fmu_guid
+from hemofmu.codegen.build import FmuSpec, fmu_guid, runtime_sources
 from hemofmu.codegen.cache import cache_folder, cached_fmu, cached_kernels, clear_cache, kernel_key
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
@@ -91,7 +91,8 @@ def test_a_changed_description_builds_a_new_kernel_whose_guid_is_its_key(
     key = kernel_key(renamed)
     guid = fmpy.read_model_description(str(second)).guid
     assert guid.strip("{}").replace("-", "")[:20] == key and second.stem.endswith(key)
-    assert {p.name for p in RUNTIME.iterdir()} <= sources
+    assert {p.name for p in runtime_sources(2)} <= sources  # the FMI 2.0 layer and the solver
+    assert not any(name.startswith("hm_fmi3") for name in sources)
 
 
 def test_a_kernel_is_built_once_and_cleared(private_cache: Path) -> None:

@@ -27,6 +27,7 @@ import numpy as np
 from hemofmu import __version__
 from hemofmu.codegen.kernel import RADAU_C, SEPARATE_FILES, generate_kernel, kernel_functions
 from hemofmu.codegen.render import model_description, model_header
+from hemofmu.codegen.render3 import model_description_3
 from hemofmu.codegen.stage_lu import stage_lu
 from hemofmu.codegen.stage_lu_c import stage_lu_header, stage_lu_source
 from hemofmu.codegen.variables import FmiVariable, variable_table
@@ -35,7 +36,11 @@ from hemofmu.model.dae import Dae
 
 CODEGEN = Path(__file__).parent
 RUNTIME = CODEGEN / "runtime"
-FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+# the standard's headers, from fmpy (BSD-2-Clause, their licence text inside), per FMI version
+FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+               3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+# binaries/<platform>/IDENTIFIER.so: FMI 2.0's and FMI 3.0's names for 64-bit Linux
+PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 CFLAGS = ("-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-fPIC",
           "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=",
           "-std=c99", "-D_DEFAULT_SOURCE")
@@ -52,13 +57,15 @@ class BuildError(RuntimeError):
 
 @dataclass(frozen=True)
 class FmuSpec:
-    """What to build: a DAE with its parameter values, a name, the FMI types."""
+    """What to build: a DAE with its parameter values, a name, the FMI types and version
+    (2: FMI 2.0, 3: FMI 3.0)."""
 
     dae: Dae
     parameters: np.ndarray
     identifier: str
     description: str
     fmi_types: tuple[str, ...] = ("cs", "me")
+    fmi_version: int = 2
 
 
 def kernel_sizes(functions: list[ca.Function]) -> dict[str, int]:
@@ -98,14 +105,15 @@ def fmu_digest(spec: FmuSpec) -> str:
     """SHA-256 (hex) of everything the FMU of `spec` is generated from, but the parameters'
     start values: the flat model's functions and metadata, the whole variable table
     (names, units, descriptions, bounds, input starts, solver settings), identifier,
-    description and FMI types, this package's code generators and flags, the runtime's C
+    description, FMI types and version, this package's code generators and flags, the runtime's C
     sources, the hemofmu, casadi, fmpy and gcc versions. Parameter values are left out
     because a runner sets every parameter before initialization (codegen/cache.py), so that the
     scenarios of one netlist share one kernel."""
     dae = spec.dae
     digest = hashlib.sha256(f"hemofmu {__version__} casadi {ca.__version__} fmpy "
                             f"{fmpy.__version__} {compiler_version()} {spec.identifier} "
-                            f"{spec.description!r} {spec.fmi_types}".encode())
+                            f"{spec.description!r} {spec.fmi_types} "
+                            f"FMI {spec.fmi_version}".encode())
     for function in (dae.f_dae, dae.f_guard, dae.f_output, dae.f_latch, dae.f_start,
                      dae.f_constraint):
         digest.update(function.serialize().encode())
@@ -128,32 +136,46 @@ def fmu_guid(spec: FmuSpec) -> str:
     return "{" + str(uuid.UUID(fmu_digest(spec)[:20] + values[:12])) + "}"
 
 
+def runtime_sources(fmi_version: int) -> list[Path]:
+    """The runtime's files for an FMI `fmi_version` FMU: the solver and values, and the
+    interface layer of that version (hm_fmi2*.c or hm_fmi3*.c)."""
+    other = "hm_fmi3" if fmi_version == 2 else "hm_fmi2"
+    return sorted(p for p in RUNTIME.iterdir() if not p.name.startswith(other))
+
+
 def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
     """Write all C sources into `folder`; returns (guid, modelDescription text)."""
+    if spec.fmi_version not in FMI_HEADERS:
+        raise InputError("build-fmu", "--fmi-version", f"{spec.fmi_version}: choose 2 or 3")
     folder.mkdir(parents=True, exist_ok=True)
-    functions = kernel_functions(spec.dae)
+    functions = kernel_functions(spec.dae, spec.fmi_version)
     generate_kernel(functions, str(folder))
     table = fmu_table(spec)
     guid = fmu_guid(spec)
     (folder / "hm_model.h").write_text(model_header(table, kernel_sizes(functions), guid,
                                                     spec.fmi_types, RADAU_C,
                                                     spec.dae.constraint_messages,
-                                                    spec.dae.z_names, spec.dae.m_names))
+                                                    spec.dae.z_names, spec.dae.m_names,
+                                                    spec.fmi_version))
     stage_jac = next(f for f in functions if f.name() == "hm_stage_jac")
     lu = stage_lu(stage_jac.sparsity_out(0), len(RADAU_C))
     (folder / "hm_stage_lu.h").write_text(stage_lu_header(lu))
     (folder / "hm_stage_lu.c").write_text(stage_lu_source(lu))
-    for source in RUNTIME.iterdir():
+    for source in runtime_sources(spec.fmi_version):
         shutil.copy(source, folder / source.name)
-    for header in FMI_HEADERS:
+    for header in FMI_HEADERS[spec.fmi_version]:
         shutil.copy(Path(fmpy.__file__).parent / "c-code" / header, folder / header)
-    xml = model_description(table, spec.identifier, guid, spec.description, spec.fmi_types,
-                            spec.dae.m.numel())
+    if spec.fmi_version == 3:
+        xml = model_description_3(table, spec.identifier, guid, spec.description,
+                                  spec.fmi_types, spec.dae.m_names)
+    else:
+        xml = model_description(table, spec.identifier, guid, spec.description,
+                                spec.fmi_types, spec.dae.m.numel())
     return guid, xml
 
 
 def compile_shared(sources: Path, target: Path) -> None:
-    """gcc the sources into a shared object exporting only the fmi2 functions: each file
+    """gcc the sources into a shared object exporting only the fmi2 (fmi3) functions: each file
     compiled in a process of its own, side by side, then linked."""
     target.parent.mkdir(parents=True, exist_ok=True)
     files = sorted(sources.glob("*.c"))
@@ -183,7 +205,8 @@ def build_fmu(spec: FmuSpec, out: Path) -> Path:
         root = Path(scratch)
         _guid, xml = write_sources(spec, root / "sources")
         (root / "modelDescription.xml").write_text(xml)
-        compile_shared(root / "sources", root / "binaries" / "linux64" / f"{spec.identifier}.so")
+        compile_shared(root / "sources", root / "binaries" / PLATFORM[spec.fmi_version]
+                       / f"{spec.identifier}.so")
         out.parent.mkdir(parents=True, exist_ok=True)
         # a partial file of this build's own, renamed into place when complete: processes
         # that build the same kernel at once (test workers, the demo's prebuild) each write

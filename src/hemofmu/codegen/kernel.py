@@ -14,6 +14,13 @@ IIA step and event location on top of them.
     hm_stage(w, t0, h, x0, u, p, m)   -> R: the 2-stage Radau IIA equations in w
     hm_stage_jac(same)                -> dR/dw (sparse: its structural nonzeros, by column)
     hm_sens(t, x, z, u, p, m, d)      -> d[y; ode]/d[x; u] with z eliminated (dense)
+
+and, for FMI 3.0 only (derivative_functions), the two products with that total derivative J
+that fmi3GetDirectionalDerivative and fmi3GetAdjointDerivative return, each its own
+function in CasADi's forward or reverse mode (no dense J is formed):
+
+    hm_fwd(t, x, z, u, p, m, d, seed)  -> J seed      (seed over [x; u])
+    hm_adj(t, x, z, u, p, m, d, seed)  -> J^T seed    (seed over [y; ode])
 """
 
 from __future__ import annotations
@@ -70,8 +77,33 @@ def sensitivity_function(dae: Dae) -> ca.Function:
     return dae.function_with_latches("hm_sens", [ca.densify(direct)], ["J"])
 
 
-def kernel_functions(dae: Dae) -> list[ca.Function]:
-    """Every function the runtime calls, named as the C symbols it expects."""
+def derivative_functions(dae: Dae) -> list[ca.Function]:
+    """hm_fwd and hm_adj: J seed and J^T seed for J = d[y; ode]/d[x; u] with the algebraics
+    eliminated (as hm_sens), in forward mode (ca.jtimes) and in reverse mode (ca.jtimes
+    transposed), the implicit function theorem applied to the seed: forward
+    dz = -A^-1 (d alg/dv) seed, reverse lambda = A^-T (d [y; ode]/dz)^T seed, A = d alg/dz."""
+    known = ca.vertcat(dae.x, dae.u)
+    unknown = ca.vertcat(dae.y, dae.ode)
+    forward_seed = ca.SX.sym("seed", known.numel())
+    reverse_seed = ca.SX.sym("seed", unknown.numel())
+    forward = ca.jtimes(unknown, known, forward_seed)
+    reverse = ca.jtimes(unknown, known, reverse_seed, True)
+    if dae.z.numel():
+        a = ca.jacobian(dae.alg, dae.z)
+        dz = -ca.solve(a, ca.jtimes(dae.alg, known, forward_seed))
+        forward = forward + ca.jtimes(unknown, dae.z, dz)
+        lam = ca.solve(a.T, ca.jtimes(unknown, dae.z, reverse_seed, True))
+        reverse = reverse - ca.jtimes(dae.alg, known, lam, True)
+    names = ["t", "x", "z", "u", "p", "m", "d", "seed"]
+    inputs = [*dae.inputs, dae.d]
+    return [ca.Function("hm_fwd", [*inputs, forward_seed], [forward], names, ["sens"]),
+            ca.Function("hm_adj", [*inputs, reverse_seed], [reverse], names, ["sens"])]
+
+
+def kernel_functions(dae: Dae, fmi_version: int = 2) -> list[ca.Function]:
+    """Every function the runtime of an FMI `fmi_version` FMU calls, named as the C symbols
+    it expects."""
+    extra = derivative_functions(dae) if fmi_version == 3 else []
     return [
         ca.Function("hm_start", [dae.p], [dae.x0, ca.SX(dae.z0), ca.SX(ca.DM(dae.d_start))],
                     ["p"], ["x0", "z0", "d0"]),
@@ -84,13 +116,15 @@ def kernel_functions(dae: Dae) -> list[ca.Function]:
         dae.latch_function("hm_latch"),
         *stage_functions(dae),
         sensitivity_function(dae),
+        *extra,
     ]
 
 
 # Functions generated into a C file of their own, compiled side by side with hm_kernel.c:
 # hm_sens, only for fmi2GetDirectionalDerivative, took 1.9 s of `normal`'s 3.4 s of -O2
 # compilation of the CasADi functions, each compiled alone (3.2 s of 5.6 s for `bivad`).
-SEPARATE_FILES = {"hm_sens": "hm_kernel_sens"}
+SEPARATE_FILES = {"hm_sens": "hm_kernel_sens", "hm_fwd": "hm_kernel_adj",
+                  "hm_adj": "hm_kernel_adj"}
 
 
 # Functions the runtime calls through one argument layout (model_args and stage_args in

@@ -12,17 +12,19 @@ from hemofmu.model import Model
 FMI_TYPE_CHOICES = {"cs": ("cs",), "me": ("me",), "both": ("cs", "me")}
 
 
-def kernel_fmu(model: Model, fmi_types: tuple[str, ...] = ("cs",)) -> Path:
-    """The cached FMU of a model's netlist (identifier hemofmu_<netlist name>), built once."""
+def kernel_fmu(model: Model, fmi_types: tuple[str, ...] = ("cs",), fmi_version: int = 2) -> Path:
+    """The cached FMU (FMI `fmi_version`) of a model's netlist (identifier hemofmu_<netlist
+    name>), built once."""
     netlist = model.scenario.netlist.stem
     return cached_fmu(FmuSpec(model.dae, model.parameters, f"hemofmu_{netlist}",
-                              f"hemofmu kernel of netlist {netlist}", fmi_types))
+                              f"hemofmu kernel of netlist {netlist}", fmi_types, fmi_version))
 
 
-def scenario_spec(model: Model, fmi_type: str = "both") -> FmuSpec:
-    """The FmuSpec of a loaded scenario: identifier hemofmu_<scenario>."""
+def scenario_spec(model: Model, fmi_type: str = "both", fmi_version: int = 2) -> FmuSpec:
+    """The FmuSpec of a loaded scenario: identifier hemofmu_<scenario>, FMI `fmi_version`."""
     if fmi_type not in FMI_TYPE_CHOICES:
         raise InputError("build-fmu", "--fmi-type", f"{fmi_type!r}: choose cs, me or both")
     name = model.scenario.name
     return FmuSpec(model.dae, model.parameters, f"hemofmu_{name}",
-                   f"hemofmu {name}: {model.scenario.description}", FMI_TYPE_CHOICES[fmi_type])
+                   f"hemofmu {name}: {model.scenario.description}", FMI_TYPE_CHOICES[fmi_type],
+                   fmi_version)

@@ -38,38 +38,12 @@ int allowed(hm_instance *inst, const char *fn, int states) {
     return 0;
 }
 
-/* append "; parameters changed since the last good point: A = v, B = w" to inst->msg */
-static void name_changed(hm_instance *inst) {
-    size_t len = strlen(inst->msg);
-    const char *sep = "; parameters changed since the last good point:";
-    for (int k = 0; k < HM_NP && len + 1 < HM_MSG; k++) {
-        if (!inst->p_changed[k]) continue;
-        len += (size_t)snprintf(inst->msg + len, HM_MSG - len, "%s %s = %g", sep,
-                                HM_VR_NAMES[HM_VR_P + k], inst->d.p[k]);
-        sep = ",";
-    }
-}
-
 fmi2Status fail(hm_instance *inst, fmi2Status status) {
-    name_changed(inst);
+    hm_name_changed(inst);
     logmsg(inst, status, "logStatusError", "%s", inst->msg);
     if (status == fmi2Error) inst->fmi_state = S_ERROR;
     else if (status == fmi2Discard && inst->fmi_state == S_STEP) inst->fmi_state = S_FAILED;
     return status;
-}
-
-void mark_good(hm_instance *inst) {
-    memset(inst->p_changed, 0, sizeof inst->p_changed);
-}
-
-static void set_defaults(hm_instance *inst) {
-    memset(&inst->d, 0, sizeof inst->d);
-    memcpy(inst->d.p, HM_P_START, sizeof(double) * HM_NP);
-    if (HM_NU) memcpy(inst->d.u, HM_U_START, sizeof(double) * HM_NU);
-#define HM_SET_DEFAULT(field, vr, start) inst->d.field = start;
-    HM_SOLVER_SETTINGS(HM_SET_DEFAULT)
-#undef HM_SET_DEFAULT
-    inst->d.dirty = 1;
 }
 
 /* ---- instance life cycle ---- */
@@ -101,7 +75,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
     inst->type = type;
     inst->logging_on = logging_on;
     snprintf(inst->name, sizeof inst->name, "%s", name ? name : "hemofmu");
-    set_defaults(inst);
+    hm_set_defaults(inst);
     inst->fmi_state = S_INSTANTIATED;
     return inst;
 }
@@ -143,7 +117,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
     inst->d.initialized = 1;
     inst->d.last_good_t = inst->d.t;
-    mark_good(inst);
+    hm_mark_good(inst);
     inst->fmi_state = inst->type == fmi2CoSimulation ? S_STEP : S_EVENT;
     return fmi2OK;
 }
@@ -158,8 +132,8 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 fmi2Status fmi2Reset(fmi2Component c) {
     hm_instance *inst = c;
     if (!inst) return fmi2Error;
-    set_defaults(inst);
-    mark_good(inst);
+    hm_set_defaults(inst);
+    hm_mark_good(inst);
     inst->fmi_state = S_INSTANTIATED;
     return fmi2OK;
 }
@@ -175,15 +149,6 @@ int ensure_current(hm_instance *inst) {
     return hm_refresh(inst);
 }
 
-/* where a settable variable (parameter, solver setting, input: r < HM_VR_Y) is held */
-static double *settable(hm_data *d, fmi2ValueReference r) {
-    if (r < HM_VR_SOLVER) return &d->p[r - HM_VR_P];
-#define HM_SETTING_SLOT(field, vr, start) if (r == vr) return &d->field;
-    HM_SOLVER_SETTINGS(HM_SETTING_SLOT)
-#undef HM_SETTING_SLOT
-    return &d->u[r - HM_VR_U];
-}
-
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                        fmi2Real value[]) {
     hm_instance *inst = c;
@@ -191,107 +156,23 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
     hm_outputs(inst);
     hm_derivatives(inst);
-    for (size_t i = 0; i < n; i++) {
-        fmi2ValueReference r = vr[i];
-        if (r < HM_VR_Y) value[i] = *settable(&inst->d, r);
-        else if (r < HM_VR_X) value[i] = inst->y[r - HM_VR_Y];
-        else if (r < HM_VR_DX) value[i] = inst->d.x[r - HM_VR_X];
-        else if (r < HM_VR_STATS) value[i] = inst->xdot[r - HM_VR_DX];
-        else if (r < HM_VR_END) value[i] = inst->d.counters[r - HM_VR_STATS];
-        else {
-            logmsg(inst, fmi2Error, "logStatusError", "fmi2GetReal: unknown value reference %u", r);
+    for (size_t i = 0; i < n; i++)
+        if (hm_get_value(inst, vr[i], &value[i]) != HM_OK) {
+            logmsg(inst, fmi2Error, "logStatusError", "fmi2GetReal: unknown value reference %u",
+                   vr[i]);
             return fmi2Error;
         }
-    }
     return fmi2OK;
-}
-
-static int check_value(hm_instance *inst, fmi2ValueReference r, double v) {
-    const char *name = r < HM_VR_END ? HM_VR_NAMES[r] : "?";
-    if (!isfinite(v)) {
-        snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g is not finite", name, v);
-        return HM_FAIL;
-    }
-    if (r < HM_VR_SOLVER) {
-        int k = (int)(r - HM_VR_P);
-        if (HM_P_POSITIVE[k] && !(v > 0.0)) {
-            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g must be > 0", name, v);
-            return HM_FAIL;
-        }
-        if (v > HM_P_MAX[k]) {
-            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g exceeds its maximum %g", name, v,
-                     HM_P_MAX[k]);
-            return HM_FAIL;
-        }
-        if (v < HM_P_MIN[k]) {
-            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s = %g is below its minimum %g", name, v,
-                     HM_P_MIN[k]);
-            return HM_FAIL;
-        }
-        if (!HM_P_TUNABLE[k] && (inst->fmi_state & S_RUNNING)) {
-            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s is fixed after initialization", name);
-            return HM_FAIL;
-        }
-        if (inst->fmi_state & S_CONT) {
-            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s is a parameter: set it in event mode, "
-                     "not in continuous-time mode", name);
-            return HM_FAIL;
-        }
-        return HM_OK;
-    }
-    if (r >= HM_VR_SOLVER && r < HM_VR_U) {
-        if (!(v > 0.0) || (inst->fmi_state & S_RUNNING)) {
-            snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s must be > 0 and set before "
-                     "initialization ends", name);
-            return HM_FAIL;
-        }
-        return HM_OK;
-    }
-    if (r >= HM_VR_U && r < HM_VR_Y) return HM_OK;
-    snprintf(inst->msg, HM_MSG, "fmi2SetReal: %s (value reference %u) cannot be set", name, r);
-    return HM_FAIL;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                        const fmi2Real value[]) {
     hm_instance *inst = c;
     if (!allowed(inst, "fmi2SetReal", S_INSTANTIATED | S_INIT | S_RUNNING)) return fmi2Error;
-    double trial[HM_ARR(HM_NP)], g[HM_ARR(HM_NCONSTRAINT)];
-    /* the step bounds (codegen/variables.py STEP_BOUNDS) as they would be after the call */
-    double low = *settable(&inst->d, HM_VR_BOUND_LOW);
-    double high = *settable(&inst->d, HM_VR_BOUND_HIGH);
-    memcpy(trial, inst->d.p, sizeof trial);
-    for (size_t i = 0; i < n; i++) {
-        if (check_value(inst, vr[i], value[i]) != HM_OK) {
-            logmsg(inst, fmi2Error, "logStatusError", "%s", inst->msg);
-            return fmi2Error;  /* nothing was changed */
-        }
-        if (vr[i] < HM_VR_SOLVER) trial[vr[i] - HM_VR_P] = value[i];
-        else if (vr[i] == HM_VR_BOUND_LOW) low = value[i];
-        else if (vr[i] == HM_VR_BOUND_HIGH) high = value[i];
-    }
-    if (low > high) {
-        logmsg(inst, fmi2Error, "logStatusError", "fmi2SetReal: %s = %g exceeds %s = %g",
-               HM_VR_NAMES[HM_VR_BOUND_LOW], low, HM_VR_NAMES[HM_VR_BOUND_HIGH], high);
+    if (hm_set_values(inst, "fmi2SetReal", vr, n, value, (inst->fmi_state & S_RUNNING) != 0,
+                      (inst->fmi_state & S_CONT) != 0) != HM_OK) {
+        logmsg(inst, fmi2Error, "logStatusError", "%s", inst->msg);
         return fmi2Error;  /* nothing was changed */
-    }
-    inst->arg[HM_ARG_CONSTRAINT_P] = trial;
-    inst->res[HM_RES_CONSTRAINT_G] = g;
-    hm_constraint(inst->arg, inst->res, inst->iw, inst->w, 0);
-    for (int k = 0; k < HM_NCONSTRAINT; k++)
-        if (!(g[k] > 0.0)) {
-            logmsg(inst, fmi2Error, "logStatusError", "fmi2SetReal: %s", HM_CONSTRAINT_MSGS[k]);
-            return fmi2Error;  /* nothing was changed */
-        }
-    /* a value set again unchanged (masters often set every input at every communication
-     * point) leaves the solver's state alone: the step taken past the point, the factors */
-    for (size_t i = 0; i < n; i++) {
-        fmi2ValueReference r = vr[i];
-        double *slot = settable(&inst->d, r);
-        if (*slot == value[i]) continue;
-        if (r < HM_VR_SOLVER) inst->p_changed[r - HM_VR_P] = 1;
-        *slot = value[i];
-        inst->d.dirty = 1;
     }
     return fmi2OK;
 }
@@ -329,18 +210,6 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 /* ---- directional derivatives: unknowns = outputs or derivatives, knowns = states/inputs ---- */
-static int sens_row(fmi2ValueReference r) {
-    if (r >= HM_VR_Y && r < HM_VR_X) return (int)(r - HM_VR_Y);
-    if (r >= HM_VR_DX && r < HM_VR_STATS) return HM_NY + (int)(r - HM_VR_DX);
-    return -1;
-}
-
-static int sens_col(fmi2ValueReference r) {
-    if (r >= HM_VR_X && r < HM_VR_DX) return (int)(r - HM_VR_X);
-    if (r >= HM_VR_U && r < HM_VR_Y) return HM_NX + (int)(r - HM_VR_U);
-    return -1;
-}
-
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference unknown[],
                                         size_t n_unknown, const fmi2ValueReference known[],
                                         size_t n_known, const fmi2Real dv_known[],
@@ -350,7 +219,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     if (ensure_current(inst) != HM_OK) return fail(inst, fmi2Error);
     hm_sensitivities(inst);
     for (size_t i = 0; i < n_unknown; i++) {
-        int row = sens_row(unknown[i]);
+        int row = hm_unknown_row(unknown[i]);
         if (row < 0) {
             logmsg(inst, fmi2Error, "logStatusError", "fmi2GetDirectionalDerivative: value "
                    "reference %u is not an output or derivative", unknown[i]);
@@ -358,7 +227,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
         }
         double sum = 0.0;
         for (size_t j = 0; j < n_known; j++) {
-            int col = sens_col(known[j]);
+            int col = hm_known_col(known[j]);
             if (col < 0) {
                 logmsg(inst, fmi2Error, "logStatusError", "fmi2GetDirectionalDerivative: value "
                        "reference %u is not a state or input", known[j]);

@@ -22,9 +22,6 @@ int allowed(hm_instance *inst, const char *fn, int states);
 fmi2Status fail(hm_instance *inst, fmi2Status status);
 /* algebraics and modes up to date (re-initialised while in initialization mode) */
 int ensure_current(hm_instance *inst);
-/* the instance reached a good point (initialized, a step or an event done): forget which
- * parameters were changed before it */
-void mark_good(hm_instance *inst);
 /* the error for calls about variables of a type the model does not have */
 fmi2Status no_such(hm_instance *inst, const char *fn, size_t n);
 

@@ -35,7 +35,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
     }
     if (hm_advance(inst, t + h) != HM_OK)  /* the state stays at fmi2LastSuccessfulTime */
         return fail(inst, fmi2Discard);
-    mark_good(inst);
+    hm_mark_good(inst);
     return fmi2OK;
 }
 
@@ -95,7 +95,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     if (!allowed(inst, "fmi2NewDiscreteStates", S_EVENT)) return fmi2Error;
     inst->d.dirty = 1;
     if (hm_refresh(inst) != HM_OK) return fail(inst, fmi2Error);
-    mark_good(inst);
+    hm_mark_good(inst);
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;

@@ -3,43 +3,13 @@
  * past a communication point, so a restored state continues bit for bit); a state read
  * back is checked (magic, sizes, finite values) before anything changes.
  */
-#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "hm_fmi2_internal.h"
 
-#define STATE_MAGIC 0x686d666dU
-
-typedef struct { unsigned magic; unsigned size; char guid[64]; hm_data d; } hm_saved;
-
-static int all_finite(const double *v, int n) {
-    for (int i = 0; i < n; i++)
-        if (!isfinite(v[i])) return 0;
-    return 1;
-}
-
-/* a state of this FMU (magic, size, GUID over its fixed length) with finite values, modes
- * of 0 or 1 and an initialized flag of 0 or 1; logs why not */
 static int valid_state(hm_instance *inst, const char *fn, const hm_saved *s) {
-    const hm_data *d = s ? &s->d : NULL;
-    const char *why = NULL;
-    if (!s || s->magic != STATE_MAGIC || s->size != sizeof(hm_saved) ||
-        memcmp(s->guid, HM_GUID, sizeof HM_GUID) != 0)
-        why = "not a state of this FMU";
-    else if (!isfinite(d->t) || !all_finite(d->x, HM_NX) || !all_finite(d->z, HM_NZ) ||
-             !all_finite(d->u, HM_NU) || !all_finite(d->p, HM_NP) ||
-             !all_finite(d->latch, HM_ND) || !all_finite(d->ahead_xz, HM_NX + HM_NZ) ||
-             !isfinite(d->ahead_t) || !isfinite(d->ahead_switches) ||
-             !all_finite(d->ahead_latch, HM_ND))
-        why = "it holds a value that is not finite";
-    else
-        for (int i = 0; i < HM_NM; i++)
-            if ((d->m[i] != 0.0 && d->m[i] != 1.0) ||
-                (d->ahead_m[i] != 0.0 && d->ahead_m[i] != 1.0))
-                why = "it holds a mode other than 0 or 1";
-    if (!why && d->initialized != 0 && d->initialized != 1)
-        why = "its initialized flag is neither 0 nor 1";
+    const char *why = hm_state_problem(s);
     if (why) logmsg(inst, fmi2Error, "logStatusError", "%s: %s", fn, why);
     return why == NULL;
 }
@@ -50,10 +20,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
     if (!state) return no_such(inst, "fmi2GetFMUstate (state is NULL)", 1);
     hm_saved *s = *state ? *state : inst->cb->allocateMemory(1, sizeof(hm_saved));
     if (!s) return fmi2Error;
-    s->magic = STATE_MAGIC;
-    s->size = sizeof(hm_saved);
-    snprintf(s->guid, sizeof s->guid, "%s", HM_GUID);
-    s->d = inst->d;
+    hm_save(inst, s);
     *state = s;
     return fmi2OK;
 }
@@ -73,7 +40,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
         return fmi2Error;  /* nothing was changed */
     }
     inst->d = s->d;
-    mark_good(inst);
+    hm_mark_good(inst);
     /* a restored state is a good point: a master can retry a discarded step from it */
     if (inst->fmi_state == S_FAILED) inst->fmi_state = S_STEP;
     return fmi2OK;

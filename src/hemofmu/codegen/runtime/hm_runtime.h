@@ -9,8 +9,12 @@
 #ifndef HM_RUNTIME_H
 #define HM_RUNTIME_H
 
-#include "fmi2Functions.h"
 #include "hm_model.h"
+#if HM_FMI_VERSION == 3
+#include "fmi3Functions.h"
+#else
+#include "fmi2Functions.h"
+#endif
 #include "hm_kernel.h"
 #include "hm_kernel_sens.h"
 #include "hm_kernel_slots.h"
@@ -80,10 +84,21 @@ typedef struct {
     int fmi_state;
     /* parameters set to a new value since the last good point, named when a step fails */
     unsigned char p_changed[HM_ARR(HM_NP)];
-    fmi2Type type;
     int logging_on;
     char name[128];
+#if HM_FMI_VERSION == 3
+    /* the FMI 3.0 layer's (hm_fmi3.c): interface type, the importer's logger and its
+     * environment, CS event mode and early return allowed, the data before the current
+     * fmi3DoStep (restored if the step is discarded) */
+    int type;
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback logger;
+    int event_mode_used, early_return_allowed;
+    hm_data *before_step;
+#else
+    fmi2Type type;
     const fmi2CallbackFunctions *cb;
+#endif
     /* scratch for CasADi calls and the solver; not part of the FMU state */
     const double *arg[HM_SZ_ARG];
     double *res[HM_SZ_RES];
@@ -100,11 +115,33 @@ typedef struct {
 
 enum { HM_OK = 0, HM_FAIL = 1 };
 
+/* an FMU state (hm_saved.c): the instance's data with this FMU's magic, size and GUID */
+typedef struct { unsigned magic; unsigned size; char guid[64]; hm_data d; } hm_saved;
+void hm_save(const hm_instance *inst, hm_saved *s);
+/* why `s` is not a state this FMU can restore (NULL if it is) */
+const char *hm_state_problem(const hm_saved *s);
+
+/* values (hm_values.c), shared by the FMI 2.0 and 3.0 layers: `fn` names the FMI call in
+ * messages; `running` (initialization ended) and `continuous` (model exchange's
+ * continuous-time mode) are the caller's state */
+void hm_set_defaults(hm_instance *inst);
+int hm_set_values(hm_instance *inst, const char *fn, const unsigned vr[], size_t n,
+                  const double value[], int running, int continuous);
+int hm_get_value(hm_instance *inst, unsigned r, double *value);
+/* inst->msg += the parameters changed since the last good point; forget them (mark_good) */
+void hm_name_changed(hm_instance *inst);
+void hm_mark_good(hm_instance *inst);
+/* the row of an output or derivative among [y; xdot], the column of a state or input among
+ * [x; u] (directional derivatives), or -1 */
+int hm_unknown_row(unsigned r);
+int hm_known_col(unsigned r);
+
 /* solver (hm_solver.c): each returns HM_OK, or HM_FAIL with inst->msg set */
 int hm_initialize(hm_instance *inst);
 int hm_solve_z(hm_instance *inst);
 int hm_consistent_modes(hm_instance *inst);
 int hm_advance(hm_instance *inst, double t_end);
+int hm_advance_to_event(hm_instance *inst, double t_end, int *stopped);
 int hm_refresh(hm_instance *inst);
 void hm_outputs(hm_instance *inst);
 void hm_derivatives(hm_instance *inst);

@@ -125,12 +125,25 @@ static void resume_ahead(hm_data *d) {
  * its modes, if it ended at an event), unless new values were set at t_end: hm_refresh
  * then restarts from t_end's values. */
 int hm_advance(hm_instance *inst, double t_end) {
+    return hm_advance_to_event(inst, t_end, NULL);
+}
+
+/* hm_advance, which with `stopped` given stops early at the first event (a step that ended
+ * at a guard zero, before t_end), sets *stopped and leaves d->t there */
+int hm_advance_to_event(hm_instance *inst, double t_end, int *stopped) {
     hm_data *d = &inst->d;
     const double reached = 1e-12 * (1.0 + fabs(t_end));
+    if (stopped) *stopped = 0;
     if (hm_refresh(inst) != HM_OK) return HM_FAIL;
     if (d->ahead) {
         if (d->ahead_t - t_end >= -reached) return view_at(inst, t_end);
+        int at_event = d->ahead_switches > 0.0;  /* the kept step ended at an event */
         resume_ahead(d);
+        if (stopped && at_event) {
+            d->last_good_t = d->t;
+            *stopped = 1;
+            return HM_OK;
+        }
     }
     while (t_end - d->t > reached) {
         /* the next multiple of the step level clearly ahead (within 1e-6 counts as reached);
@@ -146,12 +159,17 @@ int hm_advance(hm_instance *inst, double t_end) {
             memcpy(m_step, d->m, sizeof m_step);
             memcpy(latch_step, d->latch, sizeof latch_step);
         }
+        double events_before = d->counters[HM_STAT_EVENTS];
         if (hm_step_once(inst, target - d->t, level) != HM_OK) return HM_FAIL;
         if (past && d->t - t_end > reached) {
             keep_ahead(d, m_step, latch_step, switches_before);
             return view_at(inst, t_end);
         }
         d->last_good_t = d->t;
+        if (stopped && d->counters[HM_STAT_EVENTS] > events_before && t_end - d->t > reached) {
+            *stopped = 1;
+            return HM_OK;
+        }
     }
     d->t = t_end;
     return HM_OK;
