@@ -16,7 +16,8 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 
-from hemofmu.fmu.kernel_fmu import kernel_fmu
+from hemofmu.codegen.build import description_xml
+from hemofmu.fmu.kernel_fmu import kernel_fmu, scenario_spec
 from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
 from hemofmu.model.scenarios import UNITS, scenario_names
@@ -200,7 +201,14 @@ def test_adjoint_is_the_transposed_directional_derivative_and_the_difference_quo
 
 @pytest.mark.slow  # every scenario and unit: 12 netlists, two kernels each
 @pytest.mark.parametrize(("name", "folder"), EVERY, ids=[name for name, _ in EVERY])
-def test_every_scenario_validates_and_reproduces_fmi2(name: str, folder: Path | None) -> None:
+def test_every_scenario_validates_and_reproduces_fmi2(name: str, folder: Path | None,
+                                                      tmp_path: Path) -> None:
     fmi2, fmi3, start = both_versions(name, folder)
     assert validate_fmu(str(fmi3)) == []
     assert all(worst <= 1e-12 for worst, _ in cs_differences(fmi2, fmi3, start))
+    # the scenario's own FMU (its start values, its token) has the modelDescription that
+    # build_fmu writes into it: validated without compiling the same kernel again
+    model = load_model(name, folder=folder) if folder else load_model(name)
+    (tmp_path / "modelDescription.xml").write_text(
+        description_xml(scenario_spec(model, "both", 3)))
+    assert validate_fmu(str(tmp_path)) == []

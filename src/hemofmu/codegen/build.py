@@ -143,6 +143,19 @@ def runtime_sources(fmi_version: int) -> list[Path]:
     return sorted(p for p in RUNTIME.iterdir() if not p.name.startswith(other))
 
 
+def description_xml(spec: FmuSpec, table: list[FmiVariable] | None = None,
+                    guid: str | None = None) -> str:
+    """The modelDescription.xml text of `spec`'s FMU (FMI 2.0 or 3.0), from its variable table
+    and GUID (computed unless given)."""
+    table = fmu_table(spec) if table is None else table
+    guid = fmu_guid(spec) if guid is None else guid
+    if spec.fmi_version == 3:
+        return model_description_3(table, spec.identifier, guid, spec.description,
+                                   spec.fmi_types, spec.dae.m_names)
+    return model_description(table, spec.identifier, guid, spec.description, spec.fmi_types,
+                             spec.dae.m.numel())
+
+
 def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
     """Write all C sources into `folder`; returns (guid, modelDescription text)."""
     if spec.fmi_version not in FMI_HEADERS:
@@ -165,13 +178,7 @@ def write_sources(spec: FmuSpec, folder: Path) -> tuple[str, str]:
         shutil.copy(source, folder / source.name)
     for header in FMI_HEADERS[spec.fmi_version]:
         shutil.copy(Path(fmpy.__file__).parent / "c-code" / header, folder / header)
-    if spec.fmi_version == 3:
-        xml = model_description_3(table, spec.identifier, guid, spec.description,
-                                  spec.fmi_types, spec.dae.m_names)
-    else:
-        xml = model_description(table, spec.identifier, guid, spec.description,
-                                spec.fmi_types, spec.dae.m.numel())
-    return guid, xml
+    return guid, description_xml(spec, table, guid)
 
 
 def compile_shared(sources: Path, target: Path) -> None:

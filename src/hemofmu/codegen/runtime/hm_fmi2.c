@@ -6,10 +6,8 @@
  * solver settings, inputs, outputs, states, state derivatives, solver statistics. Every
  * fmi2 function of the standard is exported; call-order checks follow the FMI 2.0 state
  * machine.
- *
- * Long because: the life cycle and the typed get/set calls share their checks (allowed,
- * settable, check_value, the constraint test before anything changes), which keeps them in
- * one file; 19 of its functions are the standard's.
+ * The value checks (bounds, constraints, step bounds) are shared with the FMI 3.0 layer
+ * (hm_values.c).
  */
 #include <math.h>
 #include <stdarg.h>
