@@ -7,12 +7,15 @@ netlist's kernel, given the scenario's parameter values)."""
 
 from __future__ import annotations
 
+import shutil
+import zipfile
 from ctypes import POINTER, c_double
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.build import build_platform_binary
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 
@@ -69,6 +72,26 @@ def cs_differences(fmi2: Path, fmi3: Path, start: dict[str, float]) -> list[tupl
 
 def test_fmi3_fmus_validate(fast: tuple[Path, Path, dict[str, float]]) -> None:
     assert validate_fmu(str(fast[1])) == []
+    # a source FMU too: buildDescription.xml (schema-checked by fmpy) lists every C file
+    with zipfile.ZipFile(fast[1]) as archive:
+        c_files = {Path(n).name for n in archive.namelist()
+                   if n.startswith("sources/") and n.endswith(".c")}
+    (configuration,) = read_model_description(str(fast[1])).buildConfigurations
+    assert set(configuration.sourceFileSets[0].sourceFiles) == c_files
+
+
+@pytest.mark.slow  # cmake builds the binary from the FMU's sources
+def test_the_source_fmu_rebuilt_by_fmpy_runs_alike(tmp_path: Path) -> None:
+    fmu = kernel_fmu(load_model("polvad", folder=UNITS), ("cs", "me"), 3)
+    folder = Path(extract(str(fmu), unzipdir=str(tmp_path / "fmu")))
+    shutil.rmtree(folder / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(folder, build_dir=tmp_path / "build")
+    outputs = [v.name for v in read_model_description(str(fmu)).modelVariables
+               if v.causality == "output"]
+    kwargs = {"stop_time": STOP, "output_interval": INTERVAL, "output": outputs}
+    shipped, rebuilt = simulate_fmu(str(fmu), **kwargs), simulate_fmu(str(folder), **kwargs)
+    assert max(float(np.max(np.abs(rebuilt[n] - shipped[n]))) for n in outputs) <= 1e-12
 
 
 def test_cosimulation_reproduces_fmi2_with_and_without_event_mode(

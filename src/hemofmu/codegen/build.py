@@ -27,7 +27,7 @@ import numpy as np
 from hemofmu import __version__
 from hemofmu.codegen.kernel import RADAU_C, SEPARATE_FILES, generate_kernel, kernel_functions
 from hemofmu.codegen.render import model_description, model_header
-from hemofmu.codegen.render3 import model_description_3
+from hemofmu.codegen.render3 import build_description, model_description_3
 from hemofmu.codegen.stage_lu import stage_lu
 from hemofmu.codegen.stage_lu_c import stage_lu_header, stage_lu_source
 from hemofmu.codegen.variables import FmiVariable, variable_table
@@ -44,6 +44,8 @@ PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 CFLAGS = ("-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-fPIC",
           "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=",
           "-std=c99", "-D_DEFAULT_SOURCE")
+# the -D flags as NAME: VALUE, for an FMI 3.0 FMU's buildDescription.xml
+DEFINITIONS = dict(flag[2:].partition("=")[::2] for flag in CFLAGS if flag.startswith("-D"))
 # The generated straight-line LU compiles to the same code at -O1 (449 M against 448 M
 # instructions per minute of `normal`) in less than half of -O2's time (2.2 s against 5 s for
 # `bivad`'s); the directional derivatives (kernel.SEPARATE_FILES) are not on the step's path.
@@ -212,6 +214,10 @@ def build_fmu(spec: FmuSpec, out: Path) -> Path:
         root = Path(scratch)
         _guid, xml = write_sources(spec, root / "sources")
         (root / "modelDescription.xml").write_text(xml)
+        if spec.fmi_version == 3:
+            (root / "sources" / "buildDescription.xml").write_text(build_description(
+                spec.identifier, sorted(p.name for p in (root / "sources").glob("*.c")),
+                DEFINITIONS))
         compile_shared(root / "sources", root / "binaries" / PLATFORM[spec.fmi_version]
                        / f"{spec.identifier}.so")
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -88,3 +88,18 @@ def model_description_3(table: list[FmiVariable], identifier: str, token: str,
               for k in range(len(mode_names))]
     lines += ["  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(lines)
+
+
+def build_description(identifier: str, sources: list[str], definitions: dict[str, str]) -> str:
+    """sources/buildDescription.xml: the C files of `sources/` (C99) and the preprocessor
+    definitions of the compile flags, so that an importer can rebuild the binary (a source
+    FMU; fmpy's build_platform_binary does, with cmake)."""
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             '<fmiBuildDescription fmiVersion="3.0">',
+             f'  <BuildConfiguration modelIdentifier="{identifier}">',
+             '    <SourceFileSet language="C99">']
+    lines += [f"      <SourceFile name={quoteattr(name)}/>" for name in sources]
+    lines += [f"      <PreprocessorDefinition name={quoteattr(name)} value={quoteattr(value)}/>"
+              for name, value in definitions.items()]
+    lines += ["    </SourceFileSet>", "  </BuildConfiguration>", "</fmiBuildDescription>", ""]
+    return "\n".join(lines)
