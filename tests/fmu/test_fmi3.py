@@ -2,8 +2,9 @@
 FMUs' bit for bit on the same grid, with and without CS event mode and early return; model
 exchange agrees with FMI 2.0's; FMU states round-trip bit-exact; adjoint derivatives equal
 the transposed directional ones and central differences. The fast tier takes the `normal`
-circulation and the `polvad` unit; the slow tier sweeps every scenario and unit (on its
-netlist's kernel, given the scenario's parameter values)."""
+circulation and the `polvad` unit; the slow tier runs one scenario of every netlist and
+every unit (on its netlist's kernel, given the scenario's parameter values) and validates
+the modelDescription of every scenario's and unit's own FMU."""
 
 from __future__ import annotations
 
@@ -23,10 +24,13 @@ from hemofmu.codegen.build import description_xml
 from hemofmu.fmu.kernel_fmu import kernel_fmu, scenario_spec
 from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import load_model
-from hemofmu.model.scenarios import UNITS, scenario_names
+from hemofmu.model.scenarios import UNITS, load_scenario, scenario_names
 
 FAST = (("normal", None), ("polvad", UNITS))
 EVERY = tuple((name, None) for name in scenario_names()) + tuple(
+    (name, UNITS) for name in scenario_names(folder=UNITS))
+PER_NETLIST = tuple({load_scenario(name).netlist.stem: (name, None)
+                     for name in reversed(scenario_names())}.values()) + tuple(
     (name, UNITS) for name in scenario_names(folder=UNITS))
 CS_OPTIONS = ({}, {"use_event_mode": True},
               {"use_event_mode": True, "early_return_allowed": True})
@@ -222,15 +226,21 @@ def test_adjoint_is_the_transposed_directional_derivative_and_the_difference_quo
     model.freeInstance()
 
 
-@pytest.mark.slow  # every scenario and unit: 12 netlists, two kernels each
-@pytest.mark.parametrize(("name", "folder"), EVERY, ids=[name for name, _ in EVERY])
-def test_every_scenario_validates_and_reproduces_fmi2(name: str, folder: Path | None,
-                                                      tmp_path: Path) -> None:
+@pytest.mark.slow  # one scenario per netlist and every unit: 12 netlists, two kernels each
+@pytest.mark.parametrize(("name", "folder"), PER_NETLIST, ids=[name for name, _ in PER_NETLIST])
+def test_every_netlist_validates_and_reproduces_fmi2(name: str, folder: Path | None) -> None:
     fmi2, fmi3, start = both_versions(name, folder)
     assert validate_fmu(str(fmi3)) == []
     assert all(worst <= 1e-12 for worst, _ in cs_differences(fmi2, fmi3, start))
+
+
+@pytest.mark.slow  # loads every scenario and unit
+@pytest.mark.parametrize(("name", "folder"), EVERY, ids=[name for name, _ in EVERY])
+def test_every_scenarios_own_fmu_description_validates(name: str, folder: Path | None,
+                                                       tmp_path: Path) -> None:
     # the scenario's own FMU (its start values, its token) has the modelDescription that
-    # build_fmu writes into it: validated without compiling the same kernel again
+    # build_fmu writes into it (the kernel is its netlist's, run above): validated without
+    # compiling the same kernel again
     model = load_model(name, folder=folder) if folder else load_model(name)
     (tmp_path / "modelDescription.xml").write_text(
         description_xml(scenario_spec(model, "both", 3)))

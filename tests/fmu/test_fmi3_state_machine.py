@@ -3,7 +3,8 @@ both interface types; it succeeds where the standard's tables allow it
 (docs/2_3_common_states.adoc, 3_2_model_exchange_api.adoc and 4_2_co-simulation_api.adoc
 of modelica/fmi-standard) and is refused with fmi3Error everywhere else, which leaves the
 instance Terminated (the standard: any fmi3Error in the FMU-state-settable states). Also:
-the wrong instantiation token is refused, and a call that fails terminates."""
+the wrong instantiation token is refused, a call that fails terminates, and a step the
+solver cannot take is discarded with the FMU as before the call."""
 
 from __future__ import annotations
 
@@ -15,7 +16,15 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3Boolean, fmi3Error, fmi3Float64, fmi3True
+from fmpy.fmi3 import (
+    FMU3Model,
+    FMU3Slave,
+    fmi3Boolean,
+    fmi3Discard,
+    fmi3Error,
+    fmi3Float64,
+    fmi3True,
+)
 
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
@@ -23,6 +32,7 @@ from hemofmu.model.scenarios import UNITS
 
 CS_STATES = ("cs_instantiated", "cs_initialization", "step", "cs_event", "step_event_mode",
              "cs_terminated")
+UNSOLVABLE_INLET = 1e12  # mmHg at the pump's inlet: accepted, and the pump cannot follow it
 ME_STATES = ("me_instantiated", "me_initialization", "me_event", "continuous", "me_terminated")
 INSTANTIATED = {"cs_instantiated", "me_instantiated"}
 INITIALIZATION = {"cs_initialization", "me_initialization"}
@@ -211,4 +221,24 @@ def test_wrong_token_is_refused_and_a_failed_call_terminates(unit: Unit) -> None
     with pytest.raises(FMICallException):
         slave.doStep(1.0, 1e-3)  # not the current time: an error
     assert is_terminated(unit, slave)
+    slave.freeInstance()
+
+
+def test_a_discarded_step_leaves_the_fmu_as_before_the_call(unit: Unit) -> None:
+    variables = {v.name: v.valueReference for v in unit.description.modelVariables}
+    slave = unit.instance("step")
+    slave.doStep(0.0, 1.0)
+    flow, inlet = [variables["Q_out"]], [variables["P_in"]]
+    before, inlet_before = slave.getFloat64(flow), slave.getFloat64(inlet)
+    slave.setFloat64([variables["P_max"], *inlet], [150.0, UNSOLVABLE_INLET])
+    with pytest.raises(FMICallException) as discarded:
+        slave.doStep(1.0, 1.0)
+    assert discarded.value.status == fmi3Discard
+    assert unit.messages[-1].endswith("parameters changed since the last good point: "
+                                      "P_max = 150")
+    assert slave.getFloat64(inlet) == [UNSOLVABLE_INLET]  # the values set before the call
+    slave.setFloat64(inlet, inlet_before)
+    assert slave.getFloat64(flow) == before  # and the state of the FMU, unchanged
+    assert slave.doStep(1.0, 1.0)[3] == 2.0  # still in Step Mode: a step from 1 s works
+    slave.terminate()
     slave.freeInstance()
