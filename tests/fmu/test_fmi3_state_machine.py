@@ -8,10 +8,13 @@ solver cannot take is discarded with the FMU as before the call."""
 
 from __future__ import annotations
 
+import re
+import subprocess
 from collections.abc import Callable
 from ctypes import POINTER, byref, c_double, c_size_t
 from pathlib import Path
 
+import fmpy
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
@@ -241,4 +244,29 @@ def test_a_discarded_step_leaves_the_fmu_as_before_the_call(unit: Unit) -> None:
     assert slave.getFloat64(flow) == before  # and the state of the FMU, unchanged
     assert slave.doStep(1.0, 1.0)[3] == 2.0  # still in Step Mode: a step from 1 s works
     slave.terminate()
+    slave.freeInstance()
+
+
+def test_every_function_of_the_header_is_exported_and_nothing_else(unit: Unit) -> None:
+    header = (Path(fmpy.__file__).parent / "c-code" / "fmi3Functions.h").read_text()
+    declared = set(re.findall(r"FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);", header))
+    binary = Path(unit.folder) / "binaries" / "x86_64-linux" / (
+        unit.description.coSimulation.modelIdentifier + ".so")
+    out = subprocess.run(["nm", "-gD", "--defined-only", str(binary)], capture_output=True,
+                         text=True, check=True).stdout
+    assert len(declared) == 75
+    assert {line.split()[-1] for line in out.splitlines() if line.strip()} == declared
+
+
+def test_the_types_the_model_lacks_are_errors_but_for_no_variables(unit: Unit) -> None:
+    slave = unit.instance("step")
+    assert slave.getInt32([]) == []  # no variables: nothing to do
+    with pytest.raises(FMICallException):
+        slave.getInt32([unit.output])
+    assert is_terminated(unit, slave)
+    slave.freeInstance()
+    slave = unit.instance("cs_instantiated")
+    with pytest.raises(FMICallException):
+        slave.enterConfigurationMode()  # no structural parameters
+    assert "no structural parameters" in unit.messages[-1]
     slave.freeInstance()

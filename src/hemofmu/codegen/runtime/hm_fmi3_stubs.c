@@ -66,7 +66,7 @@ CLOCK_STUB(GetOutputDerivatives, const fmi3Int32 orders[], fmi3Float64 values[],
            size_t n_values)
 
 static fmi3Status unsupported(fmi3Instance instance, const char *what) {
-    if (instance) return error3(instance, "%s", what);
+    return instance ? error3(instance, "%s", what) : fmi3Error;
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
