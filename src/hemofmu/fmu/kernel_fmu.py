@@ -12,12 +12,20 @@ from hemofmu.model import Model
 FMI_TYPE_CHOICES = {"cs": ("cs",), "me": ("me",), "both": ("cs", "me")}
 
 
+def kernel_spec(model: Model, fmi_types: tuple[str, ...] = ("cs",),
+                fmi_version: int = 2) -> FmuSpec:
+    """The FmuSpec of a model's netlist kernel (identifier hemofmu_<netlist name>, FMI
+    `fmi_version`): what the cached FMU and the browser's WebAssembly module (hemofmu.web)
+    are built from."""
+    netlist = model.scenario.netlist.stem
+    return FmuSpec(model.dae, model.parameters, f"hemofmu_{netlist}",
+                   f"hemofmu kernel of netlist {netlist}", fmi_types, fmi_version)
+
+
 def kernel_fmu(model: Model, fmi_types: tuple[str, ...] = ("cs",), fmi_version: int = 2) -> Path:
     """The cached FMU (FMI `fmi_version`) of a model's netlist (identifier hemofmu_<netlist
     name>), built once."""
-    netlist = model.scenario.netlist.stem
-    return cached_fmu(FmuSpec(model.dae, model.parameters, f"hemofmu_{netlist}",
-                              f"hemofmu kernel of netlist {netlist}", fmi_types, fmi_version))
+    return cached_fmu(kernel_spec(model, fmi_types, fmi_version))
 
 
 def scenario_spec(model: Model, fmi_type: str = "both", fmi_version: int = 2) -> FmuSpec:
