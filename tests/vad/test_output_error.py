@@ -4,6 +4,8 @@ perturbed start (coefficients, or breakpoints), with the breakpoints kept within
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -17,10 +19,12 @@ from hemofmu.vad.output_error import (
     FLOW,
     FUZZY,
     OPEN,
+    SINGLE,
     FreeRunProblem,
     fit,
     pole_radii,
     set_bounds,
+    shut_valve_ties,
     stable,
 )
 from hemofmu.vad.stable_ar import theta_expression, theta_unknowns
@@ -122,3 +126,35 @@ def test_grouped_rules_share_one_local_model(groups: tuple[int, ...]) -> None:
         assert np.array_equal(rows[r], rows[groups.index(g)])
     assert np.array_equal(found.sets[2:], SETS[2:])  # tied dP rules: the centres stay
     assert stable(found)
+
+
+def test_shut_valve_ties_cover_the_shut_rules_only() -> None:
+    structure = ArxStructure(2, 2, (0, 0, 0, 0))
+    names = [name for name, _ in structure.coefficients]
+    assert shut_valve_ties(structure, SINGLE) is None  # one model has the open valve too
+    rows = shut_valve_ties(structure, FLOW)  # groups backward and none, P_in and P_out each
+    assert rows.shape == (4, 3 * len(names))
+    marked = [[names[i % len(names)] for i in np.flatnonzero(row)] for row in rows]
+    assert marked == [["P_in0", "P_in1"], ["P_out0", "P_out1"]] * 2
+    assert np.all(rows[:, 2 * len(names):] == 0.0)  # the open valve's model is free
+    assert len(shut_valve_ties(structure, OPEN)) == 2 and len(shut_valve_ties(
+        structure, FUZZY)) == 12
+
+
+def test_tied_fit_keeps_shut_rules_free_of_steady_pressure_flow() -> None:
+    rng = np.random.default_rng(11)
+    names = [name for name, _ in STRUCTURE.coefficients]  # one sample of each input
+    theta = generating_model(rng).theta.reshape(len(RULES), -1).copy()
+    theta[:6, [names.index("P_in0"), names.index("P_out0")]] = 0.0  # obeys the ties
+    model = ArxModel(STRUCTURE, SETS, theta.ravel(), "global")
+    series = [generated_series(model, dp, rng) for dp in (190.0, 240.0, 290.0)]
+    start = replace(model, theta=model.theta * (1.0 + 0.01 * rng.standard_normal(
+        model.theta.size)))
+    problem, ties = FreeRunProblem(series, STRUCTURE, SETS, FUZZY), shut_valve_ties(
+        STRUCTURE, FUZZY)
+    with threadpool_limits(1):
+        found, facts = fit(problem, start, ties=ties)
+    assert facts["cost"] < 1e-10 * facts["cost_start"]
+    assert np.array_equal(ties @ theta_unknowns(STRUCTURE, found.theta), np.zeros(len(ties)))
+    fresh = generated_series(model, 240.0, rng)
+    assert fit_percent(fresh["Q_out"], free_run(found, fresh)) > 99.99

@@ -17,7 +17,8 @@ so every local model is strictly stable by construction), and, with more than on
 model, the sets' breakpoints within set_bounds. D is the RMS of each regressor over the
 training data and s_y the spread of Q_out, so the ridge weighs a coefficient change by the
 flow (ml/s) it moves. Solved by scipy's trust-region reflective Gauss-Newton on that
-Jacobian (bounds on the breakpoints and reflection parameters).
+Jacobian (bounds on the breakpoints and reflection parameters; optional exact linear ties,
+shut_valve_ties, which hemofmu.vad.condition_validation weighs: the procedure uses none).
 
 Procedure (output_error_models): the single ARX from its least-squares estimate, the
 GROUPINGS (OPEN, FLOW) from the single model on every rule, then the nine-rule model for
@@ -67,6 +68,8 @@ FLOW = tuple(k // 3 for k in range(len(RULES)))  # one local model per flow set
 FUZZY = tuple(range(len(RULES)))  # one per rule
 OPEN = tuple(int(k >= 6) for k in range(len(RULES)))  # outlet valve shut (or closing), open
 GROUPINGS = {"valve_open": OPEN, "valve_state": FLOW}  # fewer local models first
+SHUT_SETS = ("backward", "none")  # flow sets of the outlet valve shut or closing (Fig. 9a)
+LEVEL_FREE = ("P_in", "P_out")  # pressures whose steady level moves no flow past a shut valve
 MIN_GAIN = 0.1  # fit points a candidate with more local models must gain to be chosen
 MAX_EVALUATIONS = 60  # Gauss-Newton iterations (Jacobian evaluations) per fit
 Q_BOUNDS = {"q_backward": (-60.0, -1.0), "q_forward": (2.0, 60.0)}  # ml/s, see set_bounds
@@ -88,6 +91,24 @@ def set_bounds(sets: np.ndarray, dp_levels: int) -> tuple[np.ndarray, np.ndarray
     lower = np.r_[Q_BOUNDS["q_backward"][0], Q_BOUNDS["q_forward"][0], centres - reach]
     upper = np.r_[Q_BOUNDS["q_backward"][1], Q_BOUNDS["q_forward"][1], centres + reach]
     return lower, upper
+
+
+def shut_valve_ties(structure: ArxStructure, groups: tuple[int, ...]) -> np.ndarray | None:
+    """Rows T of T x_theta = 0 (None if there are none): in every local model whose rules
+    all lie in SHUT_SETS, the coefficients of each of LEVEL_FREE sum to zero, so a steady
+    level of that pressure adds no flow through the shut (or closing) outlet valve, while
+    its changes still act. x_theta holds each group's coefficients in structure order (the
+    AR ones as reflection parameters, the input ones as they are: the rows are exact)."""
+    names = [name for name, _ in structure.coefficients]
+    rows = []
+    for g in range(max(groups) + 1):
+        if all(RULES[r][0] in SHUT_SETS for r in range(len(RULES)) if groups[r] == g):
+            for pressure in LEVEL_FREE:
+                row = np.zeros(len(names) * (max(groups) + 1))
+                row[[g * len(names) + names.index(f"{pressure}{lag}")
+                     for lag in structure.lags(pressure)]] = 1.0
+                rows.append(row)
+    return np.array(rows) if rows else None
 
 
 def pole_radii(model: ArxModel) -> np.ndarray:
@@ -199,9 +220,10 @@ class FreeRunProblem:
 
 def fit(problem: FreeRunProblem, start: ArxModel, prior: ArxModel | None = None,
         ridge: float = 0.0, scale: np.ndarray | None = None, spread: float = 1.0,
-        method: str = "global_oe") -> tuple[ArxModel, dict]:
+        method: str = "global_oe", ties: np.ndarray | None = None) -> tuple[ArxModel, dict]:
     """Gauss-Newton on the free-run residuals (plus the ridge's, towards `prior`) from
-    `start`; (the fitted model, solver facts)."""
+    `start`, the `ties`' rows T of T x_theta = 0 held exactly (shut_valve_ties: each row's
+    first coefficient is minus the sum of its others); (the fitted model, solver facts)."""
     n, groups = len(problem.structure.coefficients), problem.group_count
     reach = theta_bounds(problem.structure, groups)
     x0, lower, upper = problem.start(start), -reach, reach
@@ -210,11 +232,18 @@ def fit(problem: FreeRunProblem, start: ArxModel, prior: ArxModel | None = None,
         x0 = np.r_[x0, np.clip(start.sets, low, high)]
         lower, upper = np.r_[lower, low], np.r_[upper, high]
     free = lower < upper  # the fixed breakpoints are no unknowns
+    # x = x0 on the fixed entries, x = E x_free on the others (a tie's first entry dependent)
+    rows = np.zeros((0, len(x0))) if ties is None else ties
+    dependent = [int(np.flatnonzero(row)[0]) for row in rows]
+    free[dependent] = False
+    expansion = np.eye(len(x0))[:, free]
+    for row, k in zip(rows, dependent, strict=True):
+        expansion[k] = -np.delete(row, k) @ np.delete(expansion[:len(row)], k, axis=0)
+        x0[k] = x0[k] - row @ x0[:len(row)]
+    moved = expansion.any(axis=1)
 
     def full(x_free: np.ndarray) -> np.ndarray:
-        x = x0.copy()
-        x[free] = x_free
-        return x
+        return np.where(moved, expansion @ x_free, x0)
     weight = (np.sqrt(ridge) * np.tile(scale, len(RULES)) / spread
               if ridge > 0.0 and groups > 1 else None)
     expand = np.kron(np.eye(groups)[list(problem.groups)], np.eye(n))  # θ of rules from groups'
@@ -227,7 +256,8 @@ def fit(problem: FreeRunProblem, start: ArxModel, prior: ArxModel | None = None,
             r = np.r_[r, weight * (expand @ np.asarray(theta).ravel() - prior.theta)]
             jac = np.vstack([jac, np.hstack([weight[:, None] * (expand @ np.asarray(dtheta)),
                                              np.zeros((len(weight), len(x) - n * groups))])])
-        return np.where(np.isfinite(r), r, 1e6), jac[:, free]
+        return np.where(np.isfinite(r), r, 1e6), (jac[:, free] if ties is None
+                                                  else jac[:, moved] @ expansion[moved])
 
     cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
     def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
