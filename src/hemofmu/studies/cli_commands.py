@@ -1,4 +1,5 @@
-"""The study commands of `hemofmu`: `gsa` (Sobol / Morris) and `cohort` (virtual patients)."""
+"""The study commands of `hemofmu`: `gsa` (Sobol / Morris), `cohort` (virtual patients) and
+`vad-bench` (hemofmu.studies.vad_bench_cli)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from hemofmu.studies.study_options import COHORT_INDICES, DEFAULT_INDICES, METHODS
+from hemofmu.studies.vad_bench_cli import add_vad_bench_command
 
 
 def cmd_gsa(args: argparse.Namespace) -> int:
@@ -74,3 +76,4 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     cohort.add_argument("--seed", type=int, default=1)
     engine_arguments(cohort)
     cohort.set_defaults(func=cmd_cohort)
+    add_vad_bench_command(sub)

@@ -32,6 +32,7 @@ from hemofmu.fmu.instance import FmuInstance
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.fmu.run_fmu import parameter_values
 from hemofmu.model import Model, load_model
+from hemofmu.model.scenarios import SCENARIOS
 from hemofmu.output.progress import Interrupted, bar, stage
 from hemofmu.studies.sample_run import run_sample
 
@@ -43,12 +44,14 @@ CONNECT_TIMEOUT = "10s"  # how long to try reaching a --scheduler address
 
 @dataclass(frozen=True)
 class Job:
-    """What every sample shares: scenario (and model root), varied parameters, indices kept."""
+    """What every sample shares: scenario (its model root and folder), varied parameters,
+    indices kept."""
 
     scenario: str
     names: tuple[str, ...]
     indices: tuple[str, ...]
     root: str | None = None
+    folder: str = SCENARIOS
 
 
 _INSTANCES: dict[tuple[str, int], tuple[Model, FmuInstance, list[str]]] = {}
@@ -60,7 +63,7 @@ def worker_instance(job: Job, fmu: bytes) -> tuple[Model, FmuInstance, list[str]
     if key not in _INSTANCES:
         path = Path(tempfile.mkdtemp(prefix="hemofmu-study-")) / "kernel.fmu"
         path.write_bytes(fmu)
-        model = load_model(job.scenario, Path(job.root) if job.root else None)
+        model = load_model(job.scenario, Path(job.root) if job.root else None, job.folder)
         messages: list[str] = []
         runner = FmuInstance(path, start_values=parameter_values(model), messages=messages)
         _INSTANCES[key] = (model, runner, messages)
@@ -154,7 +157,7 @@ def run_design(job: Job, design: np.ndarray, out: Path, scheduler: str | None = 
     """Every row of `design` (values of `job.names`, their units) run to periodic steady state;
     the table of samples, statuses, messages and indices, sorted by sample number.
     Ctrl-C raises Interrupted, saying how many chunks are kept for a rerun to resume from."""
-    fmu = kernel_fmu(load_model(job.scenario, Path(job.root) if job.root else None))
+    fmu = kernel_fmu(load_model(job.scenario, Path(job.root) if job.root else None, job.folder))
     folder = prepared_folder(out, job.names, design, fmu.name)
     starts = range(0, len(design), chunk_size)
     pending = [k for k, _ in enumerate(starts) if not chunk_path(folder, k).exists()]
