@@ -17,6 +17,7 @@ from hemofmu.errors import InputError
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
 from hemofmu.studies.vad_bench import bench_patient, prepared
+from hemofmu.studies.vad_bench_control import control_scores
 from hemofmu.studies.vad_bench_design import (
     PLANT,
     PLANT_FOLDER,
@@ -26,6 +27,7 @@ from hemofmu.studies.vad_bench_design import (
     plant_centres,
     rig_values,
 )
+from hemofmu.studies.vad_bench_output import plot_control
 from hemofmu.studies.vad_bench_run import Recording, beat_plan
 from hemofmu.studies.vad_bench_score import borderline, confusion, rooms, stroke_errors
 
@@ -119,7 +121,7 @@ def test_plan_runs_the_startup_then_every_setting_in_the_patients_order() -> Non
 def test_one_patient_is_scored_against_the_monitor() -> None:
     design = bench_design(settings=1, patients=1, noise_levels=(1.0,), settle=1, scored=2)
     fmu = kernel_fmu(load_model(PLANT, folder=PLANT_FOLDER)).read_bytes()
-    result = bench_patient(design, design.patients[0], fmu)
+    result = bench_patient(design.patients[0], fmu, design)
     assert result["status"] == "ok", result["message"]
     assert result["beats_run"] == result["planned_beats"] == 15
     rows = pd.DataFrame(result["rows"])
@@ -147,3 +149,25 @@ def test_the_command_writes_the_scores_and_figures(tmp_path: Path) -> None:
     assert report["counts"]["scored_beats_per_noise"] == 4
     for name in ("beats.csv", "confusion.png", "bland_altman.png", "noise.png"):
         assert (out / name).stat().st_size > 0
+
+
+def control_result(patient: int, best: float | None, truth: float, estimate: float) -> dict:
+    """A constructed control-part result (the fields the scores and the figure read)."""
+    def run(output: float) -> dict:
+        return {"output_l_min": output, "trace_t": [1.0, 2.0], "trace_l_min": [output] * 2,
+                "beat_t": [0.6, 1.2], "bpm": [95.0, 90.0], "sys": [0.55, 0.5],
+                "p_min": [-40.0, -45.0], "clamped_commands": 0}
+    return {"patient": patient, "best_fixed_l_min": best,
+            "runs": {"truth": run(truth), "estimate": run(estimate)}}
+
+
+def test_control_scores_gap_to_each_patients_best_fixed_setting(tmp_path: Path) -> None:
+    results = [control_result(0, 7.0, 7.0, 6.3), control_result(1, 5.0, 4.5, 4.5),
+               control_result(2, None, 3.0, 3.0)]
+    report = control_scores(results)
+    assert report["with_a_full_fixed_setting"] == 2
+    assert report["truth"]["gap_to_best_fixed_median"] == pytest.approx(-0.05)
+    assert report["estimate"]["gap_to_best_fixed_median"] == pytest.approx(-0.1)
+    assert report["estimate_vs_truth_median"] == pytest.approx(0.0)
+    plot_control(results, tmp_path / "traces.png")
+    assert (tmp_path / "traces.png").stat().st_size > 0

@@ -7,7 +7,8 @@ finished patient is written to OUT/patients/ at once, so an interrupted run resu
 patients already there (OUT/design.json holds the design's digest; another design in the
 same folder is refused). Outputs in OUT: vad_bench.json (design, counts, cost, the scores
 per noise level), beats.csv (every scored beat: setting, truth, estimate), the figures
-(confusion.png, bland_altman.png, noise.png).
+(confusion.png, bland_altman.png, noise.png); with `control` patients, the control part
+(hemofmu.studies.vad_bench_control, results in OUT/control/) and control_traces.png.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import asdict
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -26,8 +28,9 @@ from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
 from hemofmu.output.progress import Interrupted, bar, stage
 from hemofmu.studies.engine import Job, dask_client, worker_instance
+from hemofmu.studies.vad_bench_control import control_patient, control_scores
 from hemofmu.studies.vad_bench_design import PLANT, PLANT_FOLDER, BenchDesign, BenchPatient
-from hemofmu.studies.vad_bench_output import plot_bench
+from hemofmu.studies.vad_bench_output import plot_bench, plot_control
 from hemofmu.studies.vad_bench_run import (
     SETTLE_TIME,
     STARTUP_BEATS,
@@ -40,11 +43,20 @@ from hemofmu.vad.sensor_set import sensor_set
 from hemofmu.vad.startup import STARTUP_SETTINGS
 
 SENSORS = "polpdu_driver"
-PATIENTS = "patients"
+PATIENTS, CONTROL = "patients", "control"
 JOB = Job(PLANT, (), (), folder=PLANT_FOLDER)
 
 
-def bench_patient(design: BenchDesign, patient: BenchPatient, fmu: bytes) -> dict:
+@dataclass(frozen=True)
+class Engine:
+    """Where the tasks run: a scheduler address or a LocalCluster of `workers`."""
+
+    scheduler: str | None
+    workers: int | None
+    show_progress: bool = True
+
+
+def bench_patient(patient: BenchPatient, fmu: bytes, design: BenchDesign) -> dict:
     """One patient's run and its scored beats at every noise level (a Dask task)."""
     start = time.perf_counter()
     base, runner, _ = worker_instance(JOB, fmu)
@@ -88,23 +100,25 @@ def patient_path(folder: Path, index: int) -> Path:
     return folder / f"patient_{index:03d}.json"
 
 
-def run_patients(design: BenchDesign, folder: Path, scheduler: str | None,
-                 workers: int | None, show_progress: bool) -> None:
-    """Every patient without a result file, one Dask task each; each written when done."""
-    pending = [p for p in design.patients if not patient_path(folder, p.index).exists()]
-    if len(pending) < len(design.patients):
-        stage(f"vad-bench: reused {len(design.patients) - len(pending)} patients from {folder}")
+def run_tasks(task: Callable[..., dict], patients: tuple[BenchPatient, ...], folder: Path,
+              engine: Engine, extra: tuple = ()) -> None:
+    """`task(patient, fmu bytes, *extra)` for every patient without a result file in
+    `folder`, one Dask task each; each result written when done."""
+    folder.mkdir(parents=True, exist_ok=True)
+    pending = [p for p in patients if not patient_path(folder, p.index).exists()]
+    if len(pending) < len(patients):
+        stage(f"vad-bench: reused {len(patients) - len(pending)} patients from {folder}")
     if not pending:
         return
     fmu = kernel_fmu(load_model(PLANT, folder=PLANT_FOLDER))
     try:
-        with dask_client(scheduler, workers) as client:
-            stage(f"vad-bench: {len(pending)} patients on {scheduler or 'a LocalCluster'}")
+        with dask_client(engine.scheduler, engine.workers) as client:
+            stage(f"vad-bench {folder.name}: {len(pending)} patients on "
+                  f"{engine.scheduler or 'a LocalCluster'}")
             shared = client.scatter(fmu.read_bytes(), broadcast=True)
-            futures = [client.submit(bench_patient, design, p, shared, pure=False)
-                       for p in pending]
-            with bar(total=len(pending), desc="vad-bench", unit="patient",
-                     enabled=show_progress) as progress:
+            futures = [client.submit(task, p, shared, *extra, pure=False) for p in pending]
+            with bar(total=len(pending), desc=f"vad-bench {folder.name}", unit="patient",
+                     enabled=engine.show_progress) as progress:
                 for future in as_completed(futures):
                     result = future.result()
                     path = patient_path(folder, result["patient"])
@@ -112,8 +126,8 @@ def run_patients(design: BenchDesign, folder: Path, scheduler: str | None,
                     path.with_suffix(".part").rename(path)
                     progress.update(1)
     except KeyboardInterrupt:
-        kept = sum(patient_path(folder, p.index).exists() for p in design.patients)
-        raise Interrupted(f"{kept} of {len(design.patients)} patients kept in {folder}") from None
+        kept = sum(patient_path(folder, p.index).exists() for p in patients)
+        raise Interrupted(f"{kept} of {len(patients)} patients kept in {folder}") from None
 
 
 def counts(results: list[dict], design: BenchDesign) -> dict:
@@ -133,11 +147,14 @@ def counts(results: list[dict], design: BenchDesign) -> dict:
 
 
 def run_vad_bench(design: BenchDesign, out: Path, scheduler: str | None = None,
-                  workers: int | None = None, show_progress: bool = True) -> dict:
-    """Run the design, write OUT/vad_bench.json, beats.csv and the figures; the report."""
+                  workers: int | None = None, show_progress: bool = True,
+                  control: int = 0) -> dict:
+    """Run the design (and the control part on its first `control` patients), write
+    OUT/vad_bench.json, beats.csv and the figures; the report."""
     start = time.perf_counter()
+    engine = Engine(scheduler, workers, show_progress)
     folder = prepared(out, design)
-    run_patients(design, folder, scheduler, workers, show_progress)
+    run_tasks(bench_patient, design.patients, folder, engine, (design,))
     results = [json.loads(patient_path(folder, p.index).read_text()) for p in design.patients]
     frame = pd.DataFrame([row for r in results for row in r["rows"]])
     report = {"design": {"digest": design.digest(), "settings": len(design.settings),
@@ -145,13 +162,23 @@ def run_vad_bench(design: BenchDesign, out: Path, scheduler: str | None = None,
                          "scored_beats": design.scored, "seed": design.seed,
                          "sensors": SENSORS},
               "counts": counts(results, design),
-              "cost": {"wall_s": round(time.perf_counter() - start, 1),
-                       "task_wall_s": round(sum(r["wall_s"] for r in results), 1),
-                       "simulated_s": round(sum(r["simulated_s"] for r in results), 1),
-                       "workers": workers or (None if scheduler else os.cpu_count())},
               "scores": bench_scores(frame) if len(frame) else {}}
     frame.to_csv(out / "beats.csv", index=False, float_format="%.6g")
-    (out / "vad_bench.json").write_text(json.dumps(report, indent=1))
     if len(frame):
         plot_bench(frame, report["scores"], out)
+    report["cost"] = {"estimator_wall_s": round(time.perf_counter() - start, 1),
+                      "estimator_task_wall_s": round(sum(r["wall_s"] for r in results), 1),
+                      "simulated_s": round(sum(r["simulated_s"] for r in results), 1),
+                      "workers": workers or (None if scheduler else os.cpu_count())}
+    if control:
+        begun = time.perf_counter()
+        patients = design.patients[:control]
+        run_tasks(control_patient, patients, out / CONTROL, engine, (JOB,))
+        controlled = [json.loads(patient_path(out / CONTROL, p.index).read_text())
+                      for p in patients]
+        report["control"] = control_scores(controlled)
+        plot_control(controlled, out / "control_traces.png")
+        report["cost"]["control_wall_s"] = round(time.perf_counter() - begun, 1)
+    report["cost"]["wall_s"] = round(time.perf_counter() - start, 1)
+    (out / "vad_bench.json").write_text(json.dumps(report, indent=1))
     return report

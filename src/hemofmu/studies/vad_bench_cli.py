@@ -17,7 +17,8 @@ def cmd_vad_bench(args: argparse.Namespace) -> int:
     design = bench_design(args.settings, args.patients, tuple(args.noise), args.settle,
                           args.scored, args.seed,
                           Path(args.distributions) if args.distributions else None)
-    report = run_vad_bench(design, Path(args.out), args.scheduler, args.workers)
+    report = run_vad_bench(design, Path(args.out), args.scheduler, args.workers,
+                           control=args.control)
     c = report["counts"]
     print(f"{c['patients']} patients ({c['ok']} ok, {c['failed']} failed, {c['refused']} "
           f"refused) x {c['settings']} settings: {c['scored_beats_per_noise']} scored beats "
@@ -30,8 +31,14 @@ def cmd_vad_bench(args: argparse.Namespace) -> int:
               f"{rate(fill['specificity'])}, empty {rate(empty['sensitivity'])}/"
               f"{rate(empty['specificity'])}, SV error median/p95 {rate(stroke['median'])}/"
               f"{rate(stroke['p95'])}")
+    if "control" in report:
+        k = report["control"]
+        print(f"controller over {k['patients']} patients, output against each one's best "
+              f"fixed setting (median): truth-fed "
+              f"{rate(k['truth']['gap_to_best_fixed_median'])}, estimate-fed "
+              f"{rate(k['estimate']['gap_to_best_fixed_median'])}")
     print(f"wrote {args.out}/vad_bench.json, beats.csv, confusion.png, bland_altman.png, "
-          "noise.png")
+          f"noise.png{', control_traces.png' if 'control' in report else ''}")
     return 0
 
 
@@ -55,6 +62,9 @@ def add_vad_bench_command(sub: argparse._SubParsersAction) -> None:
                        "(default 4)")
     bench.add_argument("--distributions", help="cohort distributions TOML (default "
                        "models/studies/vad_bench_cohort.toml)")
+    bench.add_argument("--control", type=int, default=4, help="patients (the design's first) "
+                       "also run under the per-beat controller, fed with the truth and with "
+                       "the estimates, against their best fixed setting (default 4; 0: none)")
     bench.add_argument("--seed", type=int, default=1)
     bench.add_argument("--scheduler", help="address of a running Dask scheduler "
                        "(tcp://host:8786); default: a LocalCluster on this machine")

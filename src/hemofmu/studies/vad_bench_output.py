@@ -100,3 +100,30 @@ def plot_bench(frame: pd.DataFrame, scores: dict, out: Path) -> None:
     plot_confusion(scores, out / "confusion.png")
     plot_bland_altman(frame, scores, out / "bland_altman.png")
     plot_noise(scores, out / "noise.png")
+
+
+def plot_control(results: list[dict], path: Path) -> None:
+    """Controller traces over the cohort: each patient's pump output (1-s means of the true
+    outflow) as a fraction of its best fixed setting, and the rate and systole it was set
+    to per beat, fed with the truth (solid) and with the estimates (dashed)."""
+    fig, axes = plt.subplots(3, 1, figsize=(9.0, 8.5), sharex=True)
+    for k, result in enumerate(results):
+        colour = f"C{k % 10}"
+        for source, style in (("truth", "-"), ("estimate", "--")):
+            run = result["runs"][source]
+            if result["best_fixed_l_min"]:
+                axes[0].plot(run["trace_t"], np.array(run["trace_l_min"])
+                             / result["best_fixed_l_min"], style, color=colour, lw=0.8)
+            axes[1].step(run["beat_t"], run["bpm"], style, color=colour, lw=0.8, where="post")
+            axes[2].step(run["beat_t"], 100 * np.array(run["sys"]), style, color=colour,
+                         lw=0.8, where="post")
+    axes[0].axhline(1.0, color="k", lw=0.8)
+    axes[0].set_ylabel("output / best fixed")
+    axes[1].set_ylabel("BPM (1/min)")
+    axes[2].set_ylabel("SYS (%)")
+    axes[2].set_xlabel("time (s)")
+    axes[0].set_title("Controller over the cohort: truth-fed (solid), estimate-fed (dashed), "
+                      "one colour per patient", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -78,6 +78,8 @@ def beat_rows(recording: Recording, plan: list[PlannedBeat], estimates: dict[int
             "est_output": estimate.pump_output if estimate else math.nan,
             "est_eject_time": reading.eject_time if reading else math.nan,
             "est_fill_time": reading.fill_time if reading else math.nan,
+            **{f"plausible_{name}": bool(ok)
+               for name, ok in (estimate.plausible.items() if estimate else ())},
         })
     return rows
 
@@ -149,7 +151,15 @@ def scores(frame: pd.DataFrame) -> dict:
             "truth_full_empty": int(frame["true_empty"].sum()),
             "full_fill": confusion(frame, "fill"), "full_empty": confusion(frame, "empty"),
             "stroke_volume": stroke_errors(frame), "pump_output": output_errors(frame),
-            "timing_s": timing_errors(frame)}
+            "timing_s": timing_errors(frame),
+            "implausible_beats": implausible(frame)}
+
+
+def implausible(frame: pd.DataFrame) -> dict[str, int]:
+    """Beats the estimator flagged implausible, per sensor."""
+    columns = [c for c in frame.columns if c.startswith("plausible_")]
+    return {c.removeprefix("plausible_"): int((frame[c] == False).sum())  # noqa: E712
+            for c in columns}
 
 
 def bench_scores(frame: pd.DataFrame) -> dict:
