@@ -13,6 +13,7 @@ from hemofmu.demo.pump_control import (
     plot_pump_control,
     pump_control_study,
 )
+from hemofmu.demo.vad_bench_demo import vad_bench_section
 from hemofmu.demo.vad_identification import identification_section
 from hemofmu.fmu.kernel_fmu import kernel_fmu
 from hemofmu.model import load_model
@@ -48,17 +49,20 @@ def prebuild_kernels(names: list[str]) -> None:
         list(pool.map(_build_kernel, first_of_netlist.values()))
 
 
-def side_studies(out: Path) -> tuple[dict, PumpControlStudy, str]:
+def side_studies(out: Path) -> tuple[dict, PumpControlStudy, str, str]:
     """The demo's studies that need no scenario run, in the order of the report: the
     method-1 fit, the pump controller with its sweeps, the identification section (its
-    figures written into `out`). One process runs them beside the scenarios, so the two
-    cores share the demo's wall time; each study's own result does not change."""
+    figures written into `out`), the small vad-bench (its section). One process runs them
+    beside the scenarios, so the two cores share the demo's wall time; each study's own
+    result does not change."""
     stage("method 1 fitted to method 2 (IPOPT)")
     fit = fit_and_validate()
     stage("pump controller in the loop, and the sweeps of fixed settings")
     control = pump_control_study()
     stage("POLVAD identification (fuzzy ARX, the stored structure)")
-    return fit, control, identification_section(out)
+    identification = identification_section(out)
+    stage("driver-side beat estimator on a small vad-bench design")
+    return fit, control, identification, vad_bench_section(out)
 
 
 def index_table(runs: dict[str, Run]) -> str:
@@ -102,7 +106,7 @@ def build_report(out: Path) -> Path:
         fig5_table = fig5(runs["normal"].result, out)
         step("method 1 fitted to method 2 (IPOPT), pump controller, identification: "
              "waiting for the second process")
-        fit, control, identification = side.result()
+        fit, control, identification, bench = side.result()
     fig2 = {name: runs[name].result for name in FIG2_SCENARIOS if name in runs}
     step("Morris screening of normal on a Dask LocalCluster")
     morris = morris_demo(out / "gsa_morris")
@@ -155,6 +159,7 @@ def build_report(out: Path) -> Path:
         "state and judged on its last 10 beats.", "",
         control_markdown(control), "",
         "![Pump controller](pump_control.png)", "",
+        bench,
         identification,
         morris_markdown(morris, f"gsa_morris/morris_{DEMO_INDEX}.png"),
         "## Sensitivities of `normal` at periodic steady state", "",

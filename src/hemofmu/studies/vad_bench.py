@@ -49,7 +49,8 @@ JOB = Job(PLANT, (), (), folder=PLANT_FOLDER)
 
 @dataclass(frozen=True)
 class Engine:
-    """Where the tasks run: a scheduler address or a LocalCluster of `workers`."""
+    """Where the tasks run: a scheduler address, a LocalCluster of `workers` (None: one per
+    core), or this process (workers 0)."""
 
     scheduler: str | None
     workers: int | None
@@ -100,10 +101,18 @@ def patient_path(folder: Path, index: int) -> Path:
     return folder / f"patient_{index:03d}.json"
 
 
+def write_result(folder: Path, result: dict) -> None:
+    """One patient's result, written whole (through a .part file)."""
+    path = patient_path(folder, result["patient"])
+    path.with_suffix(".part").write_text(json.dumps(result))
+    path.with_suffix(".part").rename(path)
+
+
 def run_tasks(task: Callable[..., dict], patients: tuple[BenchPatient, ...], folder: Path,
               engine: Engine, extra: tuple = ()) -> None:
     """`task(patient, fmu bytes, *extra)` for every patient without a result file in
-    `folder`, one Dask task each; each result written when done."""
+    `folder`, one Dask task each (in this process with workers 0 and no scheduler); each
+    result written when done."""
     folder.mkdir(parents=True, exist_ok=True)
     pending = [p for p in patients if not patient_path(folder, p.index).exists()]
     if len(pending) < len(patients):
@@ -111,6 +120,10 @@ def run_tasks(task: Callable[..., dict], patients: tuple[BenchPatient, ...], fol
     if not pending:
         return
     fmu = kernel_fmu(load_model(PLANT, folder=PLANT_FOLDER))
+    if engine.workers == 0 and not engine.scheduler:
+        for patient in pending:  # in this process (the demo's small design, tests)
+            write_result(folder, task(patient, fmu.read_bytes(), *extra))
+        return
     try:
         with dask_client(engine.scheduler, engine.workers) as client:
             stage(f"vad-bench {folder.name}: {len(pending)} patients on "
@@ -120,10 +133,7 @@ def run_tasks(task: Callable[..., dict], patients: tuple[BenchPatient, ...], fol
             with bar(total=len(pending), desc=f"vad-bench {folder.name}", unit="patient",
                      enabled=engine.show_progress) as progress:
                 for future in as_completed(futures):
-                    result = future.result()
-                    path = patient_path(folder, result["patient"])
-                    path.with_suffix(".part").write_text(json.dumps(result))
-                    path.with_suffix(".part").rename(path)
+                    write_result(folder, future.result())
                     progress.update(1)
     except KeyboardInterrupt:
         kept = sum(patient_path(folder, p.index).exists() for p in patients)

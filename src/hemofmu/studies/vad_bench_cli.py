@@ -69,7 +69,7 @@ def add_vad_bench_command(sub: argparse._SubParsersAction) -> None:
     bench.add_argument("--scheduler", help="address of a running Dask scheduler "
                        "(tcp://host:8786); default: a LocalCluster on this machine")
     bench.add_argument("--workers", type=int, help="LocalCluster workers (default: one per "
-                       "core, each single-threaded)")
+                       "core, each single-threaded; 0: in this process, no Dask)")
     bench.add_argument("--out", required=True, help="output folder (an interrupted run "
                        "resumes from its finished patients)")
     bench.set_defaults(func=cmd_vad_bench)
