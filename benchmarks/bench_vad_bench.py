@@ -54,6 +54,7 @@ def main() -> None:
     parser.add_argument("--control", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--tag", default="full")
+    parser.add_argument("--note", default="", help="what the run was (stored in the JSON)")
     parser.add_argument("--load", type=float, nargs=3, help="with --existing: the load "
                         "average (1, 5, 15 min) measured at that run's start (uptime)")
     args = parser.parse_args()
@@ -65,7 +66,8 @@ def main() -> None:
         report = run_vad_bench(bench_design(args.settings, args.patients, NOISE_LEVELS),
                                args.out, workers=args.workers, control=args.control)
         load = {"start": before, "end": os.getloadavg()}
-    result = {**headline(report), "load_average_1_5_15_min": load, "cpu_count": os.cpu_count()}
+    result = {"note": args.note, **headline(report), "load_average_1_5_15_min": load,
+              "cpu_count": os.cpu_count()}
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"bench_vad_bench_{args.tag}.json"
     path.write_text(json.dumps(result, indent=1) + "\n")

@@ -6,8 +6,9 @@ Per patient (one Dask task, the plant FMU and the patient's values of the design
 
     best fixed setting: hemofmu.fmu.fixed_setting_sweep over SWEEP_SYS, each at its highest
       rate that fills and empties on every judged beat (P_min FAILING's), the monitor judging;
-      coarser than the demo's sweep (0.05 in SYS, about 2 /min in rate) for its cost: a
-      patient's sweep is 42 trials of 25 s
+      the demo's resolution (0.025 in SYS, bisection to about 1 /min): 105 trials of 25 s
+      per patient (a coarser sweep finds a lower best and flatters the controller: at 0.05
+      and 2 /min, one patient's truth-fed controller came out 2.3 % above its "best")
     truth-fed run: FAILING open loop, the controller on from CONTROL_FROM s, DURATION s
     estimate-fed run: the same, the controller reading hemofmu.vad.estimated_beats (start-up
       manoeuvre first, on a fresh instance; sensors at 1 kHz, the master step 1 ms)
@@ -45,8 +46,7 @@ FAILING = DriverSetting(bpm=95.0, sys=0.55, p_min=-40.0)
 CONTROL_FROM = 20.0  # s
 DURATION = 80.0  # s
 JUDGED = 10.0  # s: the controlled output is the mean outflow over the run's last JUDGED s
-SWEEP_SYS = tuple(np.round(np.arange(0.30, 0.601, 0.05), 3))  # coarser than the demo's
-SWEEP_HALVINGS = 6  # rate bisection to 120 / 2^6, about 2 /min (the demo's: 7)
+SWEEP_SYS = tuple(np.round(np.arange(0.25, 0.601, 0.025), 3))  # as the demo's sweep
 SWEEP_WARMUP = DriverSetting(bpm=60.0, sys=0.4, p_min=-40.0)
 TRACE_STEP = 1.0  # s
 SOURCES = ("truth", "estimate")
@@ -86,7 +86,7 @@ def control_patient(patient: BenchPatient, fmu: bytes, job: Job) -> dict:
     path, values = fmu_file(fmu), parameter_values(model)
     port = next(p for p in pump_ports(model.dae) if p.pump == PUMP)
     best = best_fixed_setting(SweepCase(path, port, SWEEP_WARMUP, values),
-                              RateSearch(FAILING.p_min, halvings=SWEEP_HALVINGS), SWEEP_SYS)
+                              RateSearch(FAILING.p_min), SWEEP_SYS)
     plan = ControlPlan(path, (PumpPlan(port, FAILING, ControllerSettings()),), DURATION,
                        CONTROL_FROM, (), values)
     sensors = sensor_set("polpdu_driver")
