@@ -48,7 +48,7 @@ DURATION = 80.0  # s
 JUDGED = 10.0  # s: the controlled output is the mean outflow over the run's last JUDGED s
 SWEEP_SYS = tuple(np.round(np.arange(0.25, 0.601, 0.025), 3))  # as the demo's sweep
 SWEEP_WARMUP = DriverSetting(bpm=60.0, sys=0.4, p_min=-40.0)
-TRACE_STEP = 1.0  # s
+TRACE_STEP = 5.0  # s: several pump beats (1-s means alias the beats)
 SOURCES = ("truth", "estimate")
 
 

@@ -103,7 +103,7 @@ def plot_bench(frame: pd.DataFrame, scores: dict, out: Path) -> None:
 
 
 def plot_control(results: list[dict], path: Path) -> None:
-    """Controller traces over the cohort: each patient's pump output (1-s means of the true
+    """Controller traces over the cohort: each patient's pump output (TRACE_STEP means of the true
     outflow) as a fraction of its best fixed setting, and the rate and systole it was set
     to per beat, fed with the truth (solid) and with the estimates (dashed)."""
     fig, axes = plt.subplots(3, 1, figsize=(9.0, 8.5), sharex=True)
