@@ -171,3 +171,12 @@ def test_control_scores_gap_to_each_patients_best_fixed_setting(tmp_path: Path) 
     assert report["estimate_vs_truth_median"] == pytest.approx(0.0)
     plot_control(results, tmp_path / "traces.png")
     assert (tmp_path / "traces.png").stat().st_size > 0
+
+
+def test_the_command_refuses_bad_input_with_one_message(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]
+                                                        ) -> None:
+    code = main(["vad-bench", "--settings", "0", "--out", str(tmp_path / "bench")])
+    assert code == 2
+    assert "--settings" in capsys.readouterr().err
+    assert not (tmp_path / "bench").exists()
