@@ -142,7 +142,8 @@ def test_a_folder_holds_one_design(tmp_path: Path) -> None:
 def test_the_command_writes_the_scores_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "bench"
     code = main(["vad-bench", "--settings", "2", "--patients", "2", "--noise", "1", "2",
-                 "--settle", "1", "--scored", "1", "--workers", "1", "--out", str(out)])
+                 "--settle", "1", "--scored", "1", "--control", "0", "--workers", "1",
+                 "--out", str(out)])
     assert code == 0
     report = json.loads((out / "vad_bench.json").read_text())
     assert report["counts"]["ok"] == 2 and set(report["scores"]) == {"1", "2"}
