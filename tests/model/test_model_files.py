@@ -18,7 +18,8 @@ from hemofmu.model.parameters import load_parameter_file
 from hemofmu.model.scenarios import load_scenario, models_root
 
 MODELS = models_root()
-RUNNABLE_FOLDERS = ("scenarios", "units", "rigs", "benches")  # scenario-like files: load_model(name, folder)
+# scenario-like files: load_model(name, folder)
+RUNNABLE_FOLDERS = ("scenarios", "units", "rigs", "benches")
 NETLISTS = sorted(MODELS.glob("*.toml"))  # parts/ and blocks/ are reached through these
 RUNNABLE = sorted((folder, path.stem) for folder in RUNNABLE_FOLDERS
                   for path in (MODELS / folder).glob("*.toml"))
