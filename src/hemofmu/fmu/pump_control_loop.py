@@ -13,6 +13,7 @@ sees the FMU only through hemofmu.fmu.beat_source.VisibleVariables. Timed parame
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,12 +51,13 @@ class ParameterStep:
 
 @dataclass(frozen=True)
 class PumpPlan:
-    """One pump in the loop: its start setting, its controller (None: held at the start
-    setting) and the source of its beat readings."""
+    """One pump in the loop: its start setting, its controller (its settings, or a factory
+    of a controller such as hemofmu.fmu.safe_fallback.FallbackController; None: held at the
+    start setting) and the source of its beat readings."""
 
     port: PumpPort
     start: DriverSetting
-    controller: ControllerSettings | None = None
+    controller: ControllerSettings | Callable[[], PumpController] | None = None
     source: SourceFactory = MonitorTruth
 
 
@@ -129,8 +131,9 @@ class PumpLoop:
         self.view = VisibleVariables(runner, (*plan.port.own_names, *self.source.inputs),
                                      settings)
         self.declared = declared_ranges(runner, plan.port)
-        self.controller = (PumpController(plan.controller) if plan.controller is not None
-                           else None)
+        self.controller = (PumpController(plan.controller)
+                           if isinstance(plan.controller, ControllerSettings)
+                           else plan.controller() if plan.controller is not None else None)
         self.beats: list[BeatRecord] = []
         self.send(plan.start)
 

@@ -57,6 +57,7 @@ class BeatReading:
     eject_time: float   # s from systole onset to full empty (the whole systole if not reached)
     fill_time: float    # s from diastole onset to full fill (the whole diastole if not reached)
     stroke_volume: float  # ml
+    fault: str = ""  # a sensor fault the source has raised ("" while none has)
 
 
 @dataclass(frozen=True)

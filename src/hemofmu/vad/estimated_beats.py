@@ -23,6 +23,7 @@ driver runs its start-up test when the pump is connected.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -57,6 +58,8 @@ class EstimatedBeats:
         self.estimates: list[BeatEstimate] = []
         self._previous: tuple[float, np.ndarray] | None = None
         self._next_sample = math.nan
+        # called with (time s, systole, sensed sample) at every sample: a fault detector's tap
+        self.listeners: list[Callable[[float, bool, dict[str, float]], None]] = []
 
     def observe(self, time: float, values: np.ndarray) -> None:
         """Sample at every instant of the sensor clock up to `time` (s) since the last step."""
@@ -79,6 +82,8 @@ class EstimatedBeats:
         n = len(self.signals)
         sensed = self.stream.sample(time, dict(zip(self.signals, values[:n], strict=True)))
         systole = bool(values[n] % 1.0 < sys)
+        for listen in self.listeners:
+            listen(time, systole, sensed)
         estimate = self.estimator.update(time, systole, sensed)
         if estimate is not None:
             self.estimates.append(estimate)
