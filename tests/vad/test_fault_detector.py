@@ -130,7 +130,7 @@ def test_a_gap_or_a_missing_channel_is_one_clear_error() -> None:
     detector = FaultDetector(SENSORS, LIMITS)
     sample = {"P_drv": 0.0, "Q_drv": 1.0, "P_amb": 760.0}
     detector.update(0.0, True, sample, P_MAX)
-    with pytest.raises(InputError, match="time.*gap"):
+    with pytest.raises(InputError, match=r"time.*gap"):
         detector.update(0.005, True, sample, P_MAX)
     with pytest.raises(InputError, match="Q_drv"):
         detector.update(0.001, True, {"P_drv": 0.0, "P_amb": 760.0}, P_MAX)

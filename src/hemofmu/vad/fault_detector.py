@@ -146,14 +146,14 @@ class BalanceWatch:
     """The air flow's offset from the air balance: over a pump beat (onset to onset) the
     amount of air the driver delivers, the integral of P_abs Q_drv, is what the chamber's air
     gained, near 0 beat after beat; its mean over the beat divided by the mean P_abs is the
-    flow's offset (ml/s, and what the chamber's state moved, over `beats` beats averaged
-    out); it stops once the pressure or the barometer it needs has raised an alarm. The
-    first `beats` beats are skipped (the run's own start); the reference is the
-    median of the next `references` window means; a window mean off it by more than `limit`
-    is a drift."""
+    flow's offset (ml/s) plus what the chamber's state moved. The reference is the median
+    of the beat values of the `references` beats after the first (the run's own start; at
+    the held start setting, before a controller moves it); the mean over the last `beats`
+    beats, where the state's moves average out, off the reference by more than `limit` is
+    a drift. It stops once the pressure or the barometer it needs has raised an alarm."""
 
     def __init__(self, beats: int, limit: float, references: int) -> None:
-        self.limit, self.skip, self.wanted = limit, beats, references
+        self.limit, self.skip, self.wanted = limit, 1, references
         self.nets: deque[float] = deque(maxlen=beats)
         self.sums = [0.0, 0.0]  # sum of P_abs Q, sum of P_abs
         self.references: list[float] = []
@@ -168,18 +168,17 @@ class BalanceWatch:
         """A pump beat ended: its net flow enters the window."""
         amount, pressure = self.sums
         self.sums = [0.0, 0.0]
-        if self.skip > 0:
-            self.skip -= 1
+        if self.skip > 0 or not pressure > 0.0:
+            self.skip = max(self.skip - 1, 0)
             return None
-        if pressure > 0.0:
-            self.nets.append(amount / pressure)
+        net = amount / pressure
+        if len(self.references) < self.wanted:
+            self.references.append(net)
+            return None
+        self.nets.append(net)
         if len(self.nets) < (self.nets.maxlen or 1):
             return None
-        mean = float(np.mean(self.nets))
-        if len(self.references) < self.wanted:
-            self.references.append(mean)
-            return None
-        reference = float(np.median(self.references))
+        mean, reference = float(np.mean(self.nets)), float(np.median(self.references))
         if abs(mean - reference) <= self.limit:
             return None
         return "drift", (f"net air flow over {len(self.nets)} beats {mean:+.3g} ml/s, "

@@ -64,8 +64,8 @@ DETECTION_BEATS = 5.0  # the target: detected within this many pump beats
 
 @dataclass(frozen=True)
 class FaultStudyDesign:
-    """Patients drawn with `seed`, injection times (s), fault classes, the stream's noise
-    scale and seed."""
+    """Patients drawn with `seed`, injection times (s), fault classes (every variant of
+    each, or with `one_per_class` its first), the stream's noise scale and seed."""
 
     patients: int = 3
     times: tuple[float, ...] = (12.0, 17.0)
@@ -73,6 +73,16 @@ class FaultStudyDesign:
     seed: int = 1
     noise_scale: float = 1.0
     stream_seed: int = 1
+    one_per_class: bool = False
+
+    def cases(self) -> list[Injection]:
+        """The injections of one patient, in order."""
+        if self.one_per_class:
+            return [injections(t, (c,))[0] for t in self.times for c in self.classes]
+        return [i for t in self.times for i in injections(t, self.classes)]
+
+
+SMALL = FaultStudyDesign(patients=1, times=(10.0,), one_per_class=True)  # the demo's size
 
 
 @dataclass
@@ -198,7 +208,7 @@ def run_fault_study(design: FaultStudyDesign = FaultStudyDesign(),
     records = []
     for index, model in cohort_patients(base, design.patients, design.seed):
         patient = _patient(index, model, design)
-        cases = [i for t in design.times for i in injections(t, design.classes)]
+        cases = design.cases()
         ends = [i.exceeds_at + TAIL for i in cases]
         reference, alarms = guarded_run(patient, None, max(ends))
         records.append({"patient": index, "fault": "none", "false_alarms": len(alarms),
