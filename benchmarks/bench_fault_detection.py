@@ -23,7 +23,9 @@ from hemofmu.vad.fault_study import FaultStudyDesign, run_fault_study
 
 
 def finite(value: object) -> object:
-    """JSON has no inf or NaN: those become strings."""
+    """JSON has no inf or NaN (those become strings) nor numpy scalars (plain numbers)."""
+    if hasattr(value, "item") and not isinstance(value, dict | list | tuple):
+        value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     if isinstance(value, dict):
