@@ -49,6 +49,7 @@ nav:
       - The FMU and FMI masters: guide/fmu.md
       - Studies: guide/studies.md
       - Driver-side sensors and bench plants: guide/driver-sensors.md
+      - Sensor faults, fallback and alarm: guide/sensor-faults.md
       - POLVAD identification and control: guide/polvad.md
       - Hybrid mode in real time: guide/realtime.md
   - Numerics:
