@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -138,7 +138,7 @@ def guarded_run(patient: Patient, injection: Injection | None, duration: float
     """One run of the guarded controller with the injection (None: fault-free)."""
     alarms: list[FaultAlarm] = []
     faults = (injection.fault,) if injection is not None else ()
-    pump = GuardedPump(**{**patient.pump.__dict__, "faults": faults, "on_alarm": alarms.append})
+    pump = replace(patient.pump, faults=faults, on_alarm=alarms.append)
     plan = ControlPlan(patient.fmu, (pump.plan(patient.port, START, ControllerSettings()),),
                        duration, CONTROL_FROM, (), patient.values, RECORDED, SAMPLE_STEP)
     return run_pump_control(plan), alarms
