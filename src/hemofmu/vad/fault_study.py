@@ -236,10 +236,11 @@ def summarise(records: list[dict]) -> dict:
         rows = [r for r in injected if r["class"] == kind]
         beats = [r["beats_to_detection"] for r in rows if r["detected"]]
         per_class[kind] = {
-            "injections": len(rows), "detected": sum(r["detected"] for r in rows),
-            "within_target": sum(r["beats_to_detection"] <= DETECTION_BEATS for r in rows),
+            "injections": len(rows), "detected": sum(bool(r["detected"]) for r in rows),
+            "within_target": sum(bool(r["beats_to_detection"] <= DETECTION_BEATS)
+                                 for r in rows),
             "class_matched": sum(r["alarm_kind"] == kind for r in rows if r["detected"]),
-            "fallback": sum(r["fallback"] for r in rows),
+            "fallback": sum(bool(r["fallback"]) for r in rows),
             "beats_to_detection_median": float(np.median(beats)) if beats else math.nan,
             "beats_to_detection_max": float(np.max(beats)) if beats else math.nan,
             "total_flow_change_median": float(np.median([r["total_flow_change"]
