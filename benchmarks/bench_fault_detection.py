@@ -6,6 +6,9 @@ records, the summary and the run's cost to OUT/fault_detection.json.
     python benchmarks/bench_fault_detection.py [--out benchmarks/fault_detection_results]
                                                [--patients 3] [--times 12 17] [--noise 1]
                                                [--classes stuck drift dropout spikes]
+
+Measured: fault_detection.json (default noise) and fault_detection_noise2.json (--noise 2, written
+with --out to a scratch folder and copied).
 """
 
 from __future__ import annotations
