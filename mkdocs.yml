@@ -51,6 +51,7 @@ nav:
       - Studies: guide/studies.md
       - Driver-side sensors and bench plants: guide/driver-sensors.md
       - The vad-bench (estimator scored over a design): guide/vad-bench.md
+      - Sensor faults, fallback and alarm: guide/sensor-faults.md
       - POLVAD identification and control: guide/polvad.md
       - Hybrid mode in real time: guide/realtime.md
       - The model in a browser: guide/web.md
