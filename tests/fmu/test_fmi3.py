@@ -2,12 +2,14 @@
 FMUs' bit for bit on the same grid, with and without CS event mode and early return; model
 exchange agrees with FMI 2.0's; FMU states round-trip bit-exact; adjoint derivatives equal
 the transposed directional ones and central differences. The fast tier takes the `normal`
-circulation and the `polvad` unit; the slow tier runs one scenario of every netlist and
-every unit (on its netlist's kernel, given the scenario's parameter values) and validates
+circulation and the `polvad` unit; the slow tier runs one scenario of four more netlists
+(every one of the 12 with HEMOFMU_FMI3_EVERY_NETLIST=1), each on its netlist's kernel given
+the scenario's parameter values, and validates
 the modelDescription of every scenario's and unit's own FMU."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import zipfile
 from ctypes import POINTER, c_double
@@ -29,9 +31,15 @@ from hemofmu.model.scenarios import UNITS, load_scenario, scenario_names
 FAST = (("normal", None), ("polvad", UNITS))
 EVERY = tuple((name, None) for name in scenario_names()) + tuple(
     (name, UNITS) for name in scenario_names(folder=UNITS))
-PER_NETLIST = tuple({load_scenario(name).netlist.stem: (name, None)
-                     for name in reversed(scenario_names())}.values()) + tuple(
+EVERY_NETLIST = tuple({load_scenario(name).netlist.stem: (name, None)
+                       for name in reversed(scenario_names())}.values()) + tuple(
     (name, UNITS) for name in scenario_names(folder=UNITS))
+# the slow tier's netlists, each unlike the fast tier's and the others: a pump, two pumps, no
+# valve, a sampled fuzzy unit (the 12-netlist sweep, 12 FMI 3 kernels built cold, takes
+# minutes: HEMOFMU_FMI3_EVERY_NETLIST=1 selects it)
+SLOW_NETLISTS = ("lvad", "bivad", "coronary", "polvad_fuzzy")
+PER_NETLIST = EVERY_NETLIST if os.environ.get("HEMOFMU_FMI3_EVERY_NETLIST") == "1" else tuple(
+    entry for entry in EVERY_NETLIST if entry[0] in SLOW_NETLISTS)
 CS_OPTIONS = ({}, {"use_event_mode": True},
               {"use_event_mode": True, "early_return_allowed": True})
 STOP, INTERVAL = 2.0, 0.01  # s
@@ -226,7 +234,7 @@ def test_adjoint_is_the_transposed_directional_derivative_and_the_difference_quo
     model.freeInstance()
 
 
-@pytest.mark.slow  # one scenario per netlist and every unit: 12 netlists, two kernels each
+@pytest.mark.slow  # one scenario per netlist of SLOW_NETLISTS (or all 12): two kernels each
 @pytest.mark.parametrize(("name", "folder"), PER_NETLIST, ids=[name for name, _ in PER_NETLIST])
 def test_every_netlist_validates_and_reproduces_fmi2(name: str, folder: Path | None) -> None:
     fmi2, fmi3, start = both_versions(name, folder)
