@@ -22,6 +22,19 @@ from hemofmu.codegen.variables import (
 TYPICAL_MAGNITUDE = {"ml/s": 100.0}
 
 
+def bound_attributes(var: FmiVariable) -> list[str]:
+    """A variable's declared min and max as XML attributes (FMI 2.0 and 3.0 alike); a
+    positive parameter or solver setting is at least 0."""
+    attrs = []
+    if var.positive and var.kind in ("parameter", "solver"):
+        attrs.append(f'min="{max(0.0, var.minimum)!r}"')
+    elif math.isfinite(var.minimum):
+        attrs.append(f'min="{var.minimum!r}"')
+    if math.isfinite(var.maximum):
+        attrs.append(f'max="{var.maximum!r}"')
+    return attrs
+
+
 def _real(var: FmiVariable) -> str:
     attrs = []
     if var.start is not None:
@@ -30,13 +43,7 @@ def _real(var: FmiVariable) -> str:
         attrs.append(f"unit={quoteattr(var.unit)}")
     if var.derivative_of is not None:
         attrs.append(f'derivative="{var.derivative_of}"')
-    if var.positive and var.kind in ("parameter", "solver"):
-        attrs.append(f'min="{max(0.0, var.minimum)!r}"')
-    elif math.isfinite(var.minimum):
-        attrs.append(f'min="{var.minimum!r}"')
-    if math.isfinite(var.maximum):
-        attrs.append(f'max="{var.maximum!r}"')
-    return "<Real " + " ".join(attrs) + "/>"
+    return "<Real " + " ".join(attrs + bound_attributes(var)) + "/>"
 
 
 def model_description(table: list[FmiVariable], identifier: str, guid: str, description: str,

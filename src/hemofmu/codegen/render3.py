@@ -10,10 +10,10 @@ boolean or string variables, and no clocks (module docstring of runtime/hm_fmi3.
 
 from __future__ import annotations
 
-import math
 from xml.sax.saxutils import quoteattr
 
 from hemofmu import __version__
+from hemofmu.codegen.render import bound_attributes
 from hemofmu.codegen.variables import DEFAULT_STEP, FmiVariable
 
 
@@ -23,13 +23,7 @@ def _attributes(var: FmiVariable) -> list[str]:
         attrs.append(f"unit={quoteattr(var.unit)}")
     if var.derivative_of is not None:  # FMI 3.0 names the state by value reference
         attrs.append(f'derivative="{var.derivative_of - 1}"')
-    if var.positive and var.kind in ("parameter", "solver"):
-        attrs.append(f'min="{max(0.0, var.minimum)!r}"')
-    elif math.isfinite(var.minimum):
-        attrs.append(f'min="{var.minimum!r}"')
-    if math.isfinite(var.maximum):
-        attrs.append(f'max="{var.maximum!r}"')
-    return attrs
+    return attrs + bound_attributes(var)
 
 
 def _float64(name: str, vr: int, causality: str, variability: str, description: str,

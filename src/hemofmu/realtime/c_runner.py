@@ -19,11 +19,9 @@ from __future__ import annotations
 
 import hashlib
 import os
-import signal
 import socket
 import subprocess
 import tempfile
-import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -38,6 +36,7 @@ from hemofmu.errors import InputError
 from hemofmu.fmu.instance import FmuInstance
 from hemofmu.realtime.handshake import accept_peer
 from hemofmu.realtime.link import LOG, Counters
+from hemofmu.realtime.pacing import stop_signals_to
 from hemofmu.realtime.patient_runner import PatientRun, RunnerConfig, patient_declaration
 from hemofmu.realtime.record import PeriodRecord
 
@@ -128,15 +127,8 @@ class _Signals:
     @contextmanager
     def installed(self) -> Iterator[_Signals]:
         """The handlers in place inside the block, the previous ones back after it."""
-        if threading.current_thread() is not threading.main_thread():
+        with stop_signals_to(self._handle):
             yield self
-            return
-        previous = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            yield self
-        finally:
-            for number, handler in previous.items():
-                signal.signal(number, handler)
 
 
 def _run_program(arguments: list[str], folder: Path, columns: int, signals: _Signals,

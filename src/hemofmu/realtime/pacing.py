@@ -18,7 +18,7 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 
@@ -40,15 +40,23 @@ class StopFlag:
     def installed(self) -> Iterator[StopFlag]:
         """Handle SIGINT and SIGTERM by setting the flag (in the main thread; elsewhere the
         handlers cannot be installed and only `set` stops the loop)."""
-        if threading.current_thread() is not threading.main_thread():
+        with stop_signals_to(self._handle):
             yield self
-            return
-        previous = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            yield self
-        finally:
-            for number, handler in previous.items():
-                signal.signal(number, handler)
+
+
+@contextmanager
+def stop_signals_to(handler: Callable[[int, object], None]) -> Iterator[None]:
+    """SIGINT and SIGTERM go to `handler` inside the block and the handlers found are put
+    back after it; outside the main thread (where none can be installed) nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for number, found in previous.items():
+            signal.signal(number, found)
 
 
 @contextmanager
