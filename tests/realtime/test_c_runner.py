@@ -10,15 +10,10 @@ import os
 import signal
 import struct
 import threading
-from pathlib import Path
 
 import numpy as np
-import pytest
 
 from hemofmu.fmu.coupling import Fmus, run_coupled
-from hemofmu.fmu.kernel_fmu import kernel_fmu
-from hemofmu.model import load_model
-from hemofmu.model.scenarios import UNITS
 from hemofmu.realtime.c_runner import COptions, free_run, run_patient_c
 from hemofmu.realtime.declaration import Declaration
 from hemofmu.realtime.device_emulator import (
@@ -36,33 +31,10 @@ DECLARATION = Declaration(500, (("P_la", "mmHg"), ("P_as", "mmHg")),
                           (("Q_vad_inlet", "ml/s"), ("Q_vad_outlet", "ml/s")))
 
 
-@pytest.fixture(scope="module")
-def fmus() -> tuple[Path, Path]:
-    """The patient (lhf_vad_ports) and device (polvad) unit FMUs, cached."""
-    return (kernel_fmu(load_model("lhf_vad_ports", folder=UNITS)),
-            kernel_fmu(load_model("polvad", folder=UNITS)))
-
-
-def against_emulator(fmus: tuple[Path, Path], config: RunnerConfig,
-                     interface: InterfaceModel) -> tuple[PatientRun, Counters]:
-    """The C loop against the emulated device (a thread here), over loopback."""
-    patient_socket, device_socket = open_socket("127.0.0.1", 0), open_socket("127.0.0.1", 0)
-    device: dict[str, Counters] = {}
-    device_config = DeviceConfig(patient_socket.getsockname(), config.rate_hz, interface)
-    thread = threading.Thread(target=lambda: device.setdefault(
-        "counters", run_device(fmus[1], device_config, device_socket)))
-    thread.start()
-    run = run_patient_c(fmus[0], config, patient_socket)
-    thread.join(timeout=10.0)
-    patient_socket.close()
-    device_socket.close()
-    return run, device["counters"]
-
-
-def test_c_paced_run_against_the_emulator_completes(fmus) -> None:
+def test_c_paced_run_against_the_emulator_completes(fmus, hybrid) -> None:
     interface = InterfaceModel(delay_s=0.001, jitter_s=0.003, seed=1)
     config = RunnerConfig(rate_hz=500, duration_s=3.0, watchdog_s=1.0)  # a loaded machine
-    run, device = against_emulator(fmus, config, interface)
+    run, device = hybrid(fmus, config, interface, run_patient_c)
     periods = 3 * 500 + 1
     assert run.ended == "completed" and run.record.rows == periods
     assert run.counters.sent == periods
@@ -152,12 +124,12 @@ def test_c_link_counts_bad_datagrams_and_trips_the_watchdog(fmus) -> None:
         sock.close()
 
 
-def test_sigint_stops_the_c_loop_cleanly(fmus) -> None:
+def test_sigint_stops_the_c_loop_cleanly(fmus, hybrid) -> None:
     before = signal.getsignal(signal.SIGINT)
     timer = threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
-    run, device = against_emulator(fmus, RunnerConfig(rate_hz=500, duration_s=20.0),
-                                   InterfaceModel())
+    run, device = hybrid(fmus, RunnerConfig(rate_hz=500, duration_s=20.0), InterfaceModel(),
+                          run_patient_c)
     timer.join()
     assert run.ended == "SIGINT" and 0 < run.record.rows < 20 * 500
     assert device.watchdog_trips == 0  # the device stopped on the runner's BYE

@@ -8,55 +8,26 @@ from __future__ import annotations
 import os
 import signal
 import threading
-from pathlib import Path
 
 import numpy as np
-import pytest
 
 from hemofmu.fmu.coupling import Fmus, run_coupled
-from hemofmu.fmu.kernel_fmu import kernel_fmu
-from hemofmu.model import load_model
-from hemofmu.model.scenarios import UNITS
 from hemofmu.realtime.declaration import Declaration
 from hemofmu.realtime.delayed_coupling import run_delayed
 from hemofmu.realtime.device_emulator import (
     IDEAL_INTERFACE,
-    DeviceConfig,
     InterfaceModel,
-    run_device,
 )
 from hemofmu.realtime.handshake import open_socket, request
-from hemofmu.realtime.link import Counters, Link
+from hemofmu.realtime.link import Link
 from hemofmu.realtime.patient_runner import PatientRun, RunnerConfig, run_patient
 from hemofmu.realtime.protocol import FLAG_SAFE_STATE, Header, unpack
 
 
-@pytest.fixture(scope="module")
-def fmus() -> tuple[Path, Path]:
-    """The patient (lhf_vad_ports) and device (polvad) unit FMUs, cached."""
-    return (kernel_fmu(load_model("lhf_vad_ports", folder=UNITS)),
-            kernel_fmu(load_model("polvad", folder=UNITS)))
-
-
-def hybrid(fmus: tuple[Path, Path], runner: RunnerConfig,
-           interface: InterfaceModel) -> tuple[PatientRun, Counters]:
-    """The patient paced here, the emulated device in a thread, over loopback."""
-    patient_socket, device_socket = open_socket("127.0.0.1", 0), open_socket("127.0.0.1", 0)
-    device: dict[str, Counters] = {}
-    config = DeviceConfig(patient_socket.getsockname(), runner.rate_hz, interface)
-    thread = threading.Thread(target=lambda: device.setdefault(
-        "counters", run_device(fmus[1], config, device_socket)))
-    thread.start()
-    run = run_patient(fmus[0], runner, patient_socket)
-    thread.join(timeout=10.0)
-    patient_socket.close()
-    device_socket.close()
-    return run, device["counters"]
-
-
-def test_paced_run_against_the_emulator_completes(fmus) -> None:
+def test_paced_run_against_the_emulator_completes(fmus, hybrid) -> None:
     interface = InterfaceModel(delay_s=0.001, jitter_s=0.003, seed=1)
-    run, device = hybrid(fmus, RunnerConfig(rate_hz=500, duration_s=2.0), interface)
+    run, device = hybrid(fmus, RunnerConfig(rate_hz=500, duration_s=2.0), interface,
+                          run_patient)
     periods = 2 * 500 + 1
     assert run.ended == "completed" and run.record.rows == periods
     assert run.counters.sent == periods
@@ -106,10 +77,10 @@ def test_silent_device_trips_the_watchdog_to_the_safe_state(fmus) -> None:
     device_socket.close()
 
 
-def test_ideal_interface_reproduces_the_in_process_coupling(fmus) -> None:
+def test_ideal_interface_reproduces_the_in_process_coupling(fmus, hybrid) -> None:
     duration, rate = 0.6, 1000
     run, device = hybrid(fmus, RunnerConfig(rate_hz=rate, duration_s=duration, lockstep=True,
-                                            watchdog_s=2.0), IDEAL_INTERFACE)
+                                            watchdog_s=2.0), IDEAL_INTERFACE, run_patient)
     periods = round(duration * rate) + 1
     assert run.record.rows == periods and run.counters.held == 0
     assert device.received == periods and run.counters.received == periods - 1  # exchanges
@@ -119,11 +90,12 @@ def test_ideal_interface_reproduces_the_in_process_coupling(fmus) -> None:
         assert np.allclose(hybrid_values, coupled[name], rtol=1e-9, atol=0.0), name
 
 
-def test_sigint_stops_the_loop_cleanly(fmus) -> None:
+def test_sigint_stops_the_loop_cleanly(fmus, hybrid) -> None:
     before = signal.getsignal(signal.SIGINT)  # SIG_IGN in a shell's background job
     timer = threading.Timer(0.8, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
-    run, device = hybrid(fmus, RunnerConfig(rate_hz=500, duration_s=20.0), IDEAL_INTERFACE)
+    run, device = hybrid(fmus, RunnerConfig(rate_hz=500, duration_s=20.0), IDEAL_INTERFACE,
+                          run_patient)
     timer.join()
     assert run.ended == "SIGINT" and 0 < run.record.rows < 20 * 500
     assert device.watchdog_trips == 0  # the device stopped on the runner's BYE
